@@ -1,0 +1,37 @@
+# The README's two set-up commands. Both create .venv themselves on a fresh machine.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+export AVTL_CACHE_DIR ?= $(CURDIR)/.cache
+export YOLO_CONFIG_DIR ?= $(CURDIR)/.cache/ultralytics
+export YOLO_OFFLINE := 1
+export YOLO_AUTOINSTALL := False
+
+.PHONY: demo test lint clean
+
+# Runtime install only (no torch), then the main job on the shipped defaults.
+demo: $(VENV)/.runtime-installed
+	$(BIN)/avtl demo --out demo-output
+
+# Everything (runtime + train + dev extras), then the whole suite.
+test: $(VENV)/.all-installed
+	$(BIN)/python -m pytest -q
+
+lint: $(VENV)/.all-installed
+	$(BIN)/ruff check avtl tests
+	$(BIN)/ruff format --check avtl tests
+
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+$(VENV)/.runtime-installed: pyproject.toml | $(VENV)/bin/python
+	$(BIN)/python -m pip install -q -e .
+	touch $@
+
+$(VENV)/.all-installed: pyproject.toml | $(VENV)/bin/python
+	$(BIN)/python -m pip install -q -e '.[train,dev,openvino]'
+	touch $@ $(VENV)/.runtime-installed
+
+clean:
+	rm -rf $(VENV) .cache demo-output .pytest_cache

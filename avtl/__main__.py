@@ -1,0 +1,5 @@
+import sys
+
+from avtl.cli import main
+
+sys.exit(main())

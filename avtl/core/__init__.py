@@ -1,0 +1,1 @@
+"""Pure core: no file, socket, process or ROS access in this package."""

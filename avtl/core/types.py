@@ -1,0 +1,152 @@
+"""Typed containers passed between every stage of avtl.
+
+One container per concept, shared by the offline tools, the streaming pipeline, the server and the ROS node,
+in the spirit of supervision's ``Detections``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+
+class LightState(StrEnum):
+    """State of a pedestrian traffic light as avtl reports it.
+
+    ``NONE`` is only used in ground truth (no signal showing, e.g. no PTL in view and no sound); a classifier
+    that cannot decide answers ``UNAVAILABLE``.
+    """
+
+    RED = "red"
+    GREEN = "green"
+    UNAVAILABLE = "unavailable"
+    NONE = "none"
+
+
+class Condition(StrEnum):
+    """The paper's three test conditions."""
+
+    STATIONARY = "stationary"
+    OCCLUDED = "occluded"
+    MOVING = "moving"
+
+
+#: Classes of the binary classifiers, in the column order of every probability array in avtl.
+BINARY_CLASSES: tuple[str, str] = ("red", "green")
+
+
+@dataclass(frozen=True)
+class Detections:
+    """Boxes found in one image, in that image's pixel coordinates.
+
+    ``xyxy`` is ``(N, 4)`` float32 ``[x1, y1, x2, y2]``; ``confidence`` is ``(N,)`` float32; ``class_id`` is
+    ``(N,)`` int64 indexing ``class_names``.
+    """
+
+    xyxy: np.ndarray
+    confidence: np.ndarray
+    class_id: np.ndarray
+    class_names: tuple[str, ...] = ("ptl",)
+
+    def __post_init__(self) -> None:
+        xyxy = np.asarray(self.xyxy, dtype=np.float32).reshape(-1, 4)
+        conf = np.asarray(self.confidence, dtype=np.float32).reshape(-1)
+        cls = np.asarray(self.class_id, dtype=np.int64).reshape(-1)
+        if not (len(xyxy) == len(conf) == len(cls)):
+            raise ValueError(f"Detections: {len(xyxy)} boxes, {len(conf)} confidences, {len(cls)} class ids")
+        object.__setattr__(self, "xyxy", xyxy)
+        object.__setattr__(self, "confidence", conf)
+        object.__setattr__(self, "class_id", cls)
+        object.__setattr__(self, "class_names", tuple(self.class_names))
+
+    @classmethod
+    def empty(cls, class_names: tuple[str, ...] = ("ptl",)) -> Detections:
+        return cls(np.zeros((0, 4), np.float32), np.zeros(0, np.float32), np.zeros(0, np.int64), class_names)
+
+    def __len__(self) -> int:
+        return len(self.confidence)
+
+    def __getitem__(self, index) -> Detections:
+        if isinstance(index, (int, np.integer)):
+            index = [int(index)]
+        return Detections(self.xyxy[index], self.confidence[index], self.class_id[index], self.class_names)
+
+    @property
+    def class_name(self) -> list[str]:
+        return [self.class_names[i] for i in self.class_id]
+
+    @property
+    def area(self) -> np.ndarray:
+        wh = np.clip(self.xyxy[:, 2:] - self.xyxy[:, :2], 0, None)
+        return wh[:, 0] * wh[:, 1]
+
+    def best(self) -> Detections:
+        """The single most confident box (empty if there is none)."""
+        if len(self) == 0:
+            return self
+        return self[int(np.argmax(self.confidence))]
+
+
+@dataclass(frozen=True)
+class VideoFrame:
+    """One decoded video frame: BGR uint8 ``(H, W, 3)``, presentation time in seconds, decode index."""
+
+    image: np.ndarray
+    time_s: float
+    index: int
+
+    @property
+    def height(self) -> int:
+        return int(self.image.shape[0])
+
+    @property
+    def width(self) -> int:
+        return int(self.image.shape[1])
+
+
+@dataclass(frozen=True)
+class AudioChunk:
+    """Mono float32 samples in [-1, 1] starting at ``start_s`` on the stream's clock."""
+
+    samples: np.ndarray
+    sample_rate: int
+    start_s: float
+
+    @property
+    def duration_s(self) -> float:
+        return len(self.samples) / float(self.sample_rate)
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.duration_s
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A labelled stretch of a video: ``[start_s, end_s)`` with the light state and the condition."""
+
+    start_s: float
+    end_s: float
+    state: LightState
+    condition: Condition
+
+    def contains(self, t: float) -> bool:
+        return self.start_s <= t < self.end_s
+
+
+@dataclass(frozen=True)
+class GroundTruthBox:
+    """Per-frame ground truth of the PTL housing in a labelled video.
+
+    ``visible`` is the fraction of the housing not covered by occluders (0 fully hidden, 1 fully visible).
+    ``lit_xyxy`` is the box of the lit aspect (figure) inside the housing, when the light is lit.
+    """
+
+    frame_index: int
+    time_s: float
+    xyxy: tuple[float, float, float, float]
+    visible: float = 1.0
+    lit_xyxy: tuple[float, float, float, float] | None = None
+    extra: dict = field(default_factory=dict)

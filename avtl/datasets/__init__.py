@@ -1,0 +1,1 @@
+"""Dataset formats users already have: YOLO, Pascal VOC, ImVisible CSV, class folders, labelled video."""

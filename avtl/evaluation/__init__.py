@@ -1,0 +1,1 @@
+"""Evaluation: tables and reports for vision, audio and fusion."""

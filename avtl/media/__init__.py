@@ -1,0 +1,1 @@
+"""Media I/O adapters on PyAV."""
