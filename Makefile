@@ -23,7 +23,6 @@ lint: $(VENV)/.all-installed
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
 
 $(VENV)/.runtime-installed: pyproject.toml | $(VENV)/bin/python
 	$(BIN)/python -m pip install -q -e .
