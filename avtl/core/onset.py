@@ -1,0 +1,167 @@
+"""Detection of the walk-onset alert in the crossing audio (beyond the paper).
+
+Australian accessible signals announce WALK with an alert tone: "a very brief burst of high frequency sound,
+rapidly decaying to a 500 Hz WALK tone" (walkinginfo.org/aps/7-9), heard 300-600 ms before the walk ticks
+start. A robot that knows *when* green began can refuse to start crossing on a green that is about to end.
+
+:class:`OnsetDetector` looks for that shape in a short-time spectrum (``frame_length`` samples, ``hop``
+samples apart):
+
+1. a *burst*: a frame whose energy above ``high_hz`` rises ``burst_db`` over the running median of that band
+   (the background) and dominates the frame (at least ``high_ratio`` of the frame's energy);
+2. followed, within ``decay_s``, by a frame whose energy between ``tone_lo_hz`` and ``tone_hi_hz`` (the
+   ~500 Hz tone) rises ``tone_db`` over its own background and dominates that frame.
+
+Walk ticks are broadband clicks without the low-tone tail, footsteps and motor noise are low-frequency
+without the burst, and traffic is slow-varying, so the pair (burst, then tone) is specific. Detections closer
+than ``refractory_s`` to the previous one are merged. The detector is streaming: feed consecutive sample
+blocks of any size with :meth:`push`; it returns the onset times (of the burst frame's start) found so far.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class OnsetConfig:
+    sample_rate: int = 16000
+    frame_length: int = 256
+    hop: int = 128
+    high_hz: float = 2000.0
+    tone_lo_hz: float = 350.0
+    tone_hi_hz: float = 750.0
+    burst_db: float = 12.0
+    high_ratio: float = 0.5
+    tone_db: float = 10.0
+    tone_ratio: float = 0.4
+    decay_s: float = 0.25
+    background_s: float = 1.5
+    refractory_s: float = 3.0
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+class OnsetDetector:
+    """Streaming detector of the walk-onset alert; see the module docstring."""
+
+    def __init__(self, config: OnsetConfig = OnsetConfig()):
+        self.config = config
+        c = config
+        freqs = np.fft.rfftfreq(c.frame_length, 1.0 / c.sample_rate)
+        self._high = freqs >= c.high_hz
+        self._tone = (freqs >= c.tone_lo_hz) & (freqs <= c.tone_hi_hz)
+        self._window = np.hanning(c.frame_length).astype(np.float32)
+        n_bg = max(3, int(round(c.background_s * c.sample_rate / c.hop)))
+        self._bg_high: deque[float] = deque(maxlen=n_bg)
+        self._bg_tone: deque[float] = deque(maxlen=n_bg)
+        self._decay_frames = max(1, int(round(c.decay_s * c.sample_rate / c.hop)))
+        self.reset()
+
+    def reset(self) -> None:
+        self._pending = np.zeros(0, np.float32)
+        self._pending_start = 0  # absolute sample index of _pending[0]
+        self._frame_no = 0
+        self._burst_frame: int | None = None
+        self._last_burst_frame = -10
+        self._last_onset_s: float | None = None
+        self._bg_high.clear()
+        self._bg_tone.clear()
+
+    def push(self, samples: np.ndarray) -> list[float]:
+        """Feed the next block of mono samples (contiguous with the previous one); returns new onset times."""
+        c = self.config
+        self._pending = np.concatenate([self._pending, np.asarray(samples, np.float32).reshape(-1)])
+        found: list[float] = []
+        n = (len(self._pending) - c.frame_length) // c.hop + 1 if len(self._pending) >= c.frame_length else 0
+        if n <= 0:
+            return found
+        idx = np.arange(c.frame_length)[None, :] + c.hop * np.arange(n)[:, None]
+        frames = self._pending[idx] * self._window
+        power = np.abs(np.fft.rfft(frames, axis=1)) ** 2
+        total = power.sum(axis=1) + 1e-12
+        high = power[:, self._high].sum(axis=1)
+        tone = power[:, self._tone].sum(axis=1)
+        for k in range(n):
+            onset = self._step(high[k], tone[k], total[k])
+            if onset is not None:
+                found.append(onset)
+            self._frame_no += 1
+        consumed = n * c.hop
+        self._pending = self._pending[consumed:]
+        self._pending_start += consumed
+        return found
+
+    def _step(self, high: float, tone: float, total: float) -> float | None:
+        c = self.config
+        onset = None
+        bg_high = float(np.median(self._bg_high)) if self._bg_high else None
+        bg_tone = float(np.median(self._bg_tone)) if self._bg_tone else None
+        warm = len(self._bg_high) >= self._bg_high.maxlen // 3
+        if warm:
+            if self._burst_frame is not None and self._frame_no - self._burst_frame > self._decay_frames:
+                self._burst_frame = None
+            rise_high = 10 * np.log10((high + 1e-12) / (bg_high + 1e-12))
+            rise_tone = 10 * np.log10((tone + 1e-12) / (bg_tone + 1e-12))
+            if rise_high >= c.burst_db and high / total >= c.high_ratio:
+                # a burst run starts here unless the previous frame was part of it: the latest burst before
+                # the tone is the alert (an earlier click is a walk tick)
+                if self._burst_frame is None or self._last_burst_frame != self._frame_no - 1:
+                    self._burst_frame = self._frame_no
+                self._last_burst_frame = self._frame_no
+            elif (
+                self._burst_frame is not None
+                and self._frame_no > self._burst_frame
+                and rise_tone >= c.tone_db
+                and tone / total >= c.tone_ratio
+            ):
+                t = self._burst_frame * c.hop / c.sample_rate
+                if self._last_onset_s is None or t - self._last_onset_s >= c.refractory_s:
+                    onset = t
+                    self._last_onset_s = t
+                self._burst_frame = None
+        self._bg_high.append(high)
+        self._bg_tone.append(tone)
+        return onset
+
+
+def detect_onsets(samples: np.ndarray, config: OnsetConfig = OnsetConfig()) -> list[float]:
+    """All walk-onset alert times (seconds from the first sample) in a whole signal."""
+    return OnsetDetector(config).push(samples)
+
+
+@dataclass
+class GreenClock:
+    """Tracks how long the light has been green, from the filtered state and the detected alerts.
+
+    When the state turns green, green began at the latest alert heard within ``alert_window_s`` before that
+    (source ``alert``); if none was heard, at the start of the first green point (source ``state``, a lower
+    bound on how long it has been green since the robot may have arrived mid-phase). Red resets the clock.
+    """
+
+    alert_window_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        self._green_since: float | None = None
+        self._source: str | None = None
+        self._last_alert: float | None = None
+
+    def update(
+        self, state: str, start_s: float, end_s: float, alerts: list[float]
+    ) -> tuple[float | None, str | None]:
+        if alerts:
+            self._last_alert = max(alerts)
+        if state == "green":
+            if self._green_since is None:
+                if self._last_alert is not None and start_s - self._last_alert <= self.alert_window_s:
+                    self._green_since, self._source = self._last_alert, "alert"
+                else:
+                    self._green_since, self._source = start_s, "state"
+            return end_s - self._green_since, self._source
+        if state == "red":
+            self._green_since, self._source = None, None
+        return None, None
