@@ -1,5 +1,102 @@
-"""Placeholder until its owner lands the command; replaced, not extended."""
+"""``avtl train detector``: YOLOv8 PTL detector (single class + HSV, or red/green), exported to ONNX."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from avtl.cli.common import add_seed
 
 
 def register(subparsers) -> None:
-    pass
+    p = subparsers.add_parser(
+        "detector",
+        help="train a YOLOv8 PTL detector (Ultralytics) and export ONNX + manifest",
+        description=(
+            "Train YOLOv8 on a YOLO dataset and export it to ONNX with a fixed rectangular input plus a JSON "
+            "manifest. --classes single merges every class into one 'ptl' (housing) class, the paper's "
+            "single-class detector whose boxes HSV pixel counting classifies; --classes multi keeps the "
+            "dataset's classes (red, green), the single-shot baseline. Without --weights the network is "
+            "built from yolov8n.yaml (random init; nothing is downloaded)."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--data", type=Path, required=True, help="Ultralytics data YAML (train/val[/test], names)")
+    p.add_argument("--classes", choices=("single", "multi"), default="single", help="detector kind")
+    p.add_argument(
+        "--weights", type=Path, default=None, help="a .pt checkpoint to fine-tune (default: from scratch)"
+    )
+    p.add_argument("--model", default="yolov8n.yaml", help="architecture YAML when training from scratch")
+    p.add_argument("--epochs", type=int, default=20)
+    p.add_argument("--imgsz", type=int, default=320, help="training image size (long side)")
+    p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--workers", type=int, default=2, help="data loader workers")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: all cores)")
+    p.add_argument("--device", default="cpu", help="'cpu' or a CUDA device id such as 0")
+    p.add_argument(
+        "--fraction",
+        type=float,
+        default=1.0,
+        help="part of the train split to use: a ratio (0-1] or, when > 1, a number of images (the first N)",
+    )
+    p.add_argument("--no-val", action="store_true", help="validate only after the last epoch (faster)")
+    p.add_argument(
+        "--export-size", default="384x640", help="ONNX input HEIGHTxWIDTH (16:9 video fits 384x640)"
+    )
+    p.add_argument("--opset", type=int, default=17)
+    p.add_argument("--close-mosaic", type=int, default=5, help="turn mosaic off for the last N epochs")
+    p.add_argument("--cache", action="store_true", help="cache decoded images in RAM")
+    p.add_argument("--name", default=None, help="model name (default ptl-detector-single / -multi)")
+    add_seed(p)
+    p.add_argument("--out", type=Path, required=True, help="output folder (ONNX, manifest, .pt, results/)")
+    p.set_defaults(func=run)
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        h, w = (int(v) for v in text.lower().split("x"))
+    except ValueError as exc:
+        raise ValueError(f"--export-size must look like 384x640, got {text!r}") from exc
+    if h % 32 or w % 32:
+        raise ValueError(f"--export-size {text}: both sides must be multiples of 32 (YOLOv8 stride)")
+    return h, w
+
+
+def run(args) -> int:
+    from avtl.train.detector import DetectorTrainConfig, train_detector
+
+    h, w = _parse_size(args.export_size)
+    fraction: float | int = int(args.fraction) if args.fraction > 1 else float(args.fraction)
+    cfg = DetectorTrainConfig(
+        data=args.data,
+        kind=args.classes,
+        out=args.out,
+        name=args.name,
+        weights=args.weights,
+        model_yaml=args.model,
+        epochs=args.epochs,
+        imgsz=args.imgsz,
+        batch=args.batch,
+        seed=args.seed,
+        workers=args.workers,
+        threads=args.threads,
+        device=args.device,
+        fraction=fraction,
+        val_each_epoch=not args.no_val,
+        export_height=h,
+        export_width=w,
+        opset=args.opset,
+        close_mosaic=args.close_mosaic,
+        cache="ram" if args.cache else False,
+    )
+    command = "avtl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    result = train_detector(cfg, command=command)
+    print(f"ONNX:      {result.onnx}")
+    print(f"manifest:  {result.manifest}")
+    print(f"weights:   {result.weights}")
+    print(f"plots:     {result.results_dir}")
+    for split, m in result.metrics.items():
+        print(f"{split}: " + ", ".join(f"{k} {v:.3f}" for k, v in m.items()))
+    return 0

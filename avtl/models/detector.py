@@ -1,0 +1,259 @@
+"""The PTL housing detector at run time: a YOLOv8 ONNX export run with ONNX Runtime (or OpenVINO).
+
+No torch and no Ultralytics here: the letterbox, the decoding of YOLOv8's ``(1, 4 + nc, anchors)`` output
+and the class-aware NMS are done in numpy, so robots and laptops without the training extra run it.
+
+    det = OnnxDetector.load("ptl-detector-single")      # a shipped name, or a path to .onnx / .json
+    boxes = det.detect(bgr)                              # avtl.core.types.Detections in bgr's pixels
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from avtl.core.types import Detections
+from avtl.models.manifest import Manifest, load_manifest
+from avtl.models.onnx import default_threads, make_session
+from avtl.models.registry import resolve_model
+
+log = logging.getLogger(__name__)
+
+BACKENDS = ("onnxruntime", "openvino")
+#: Ultralytics pads letterboxed images with grey 114; the model was trained on that padding.
+PAD_VALUE = 114
+
+
+def letterbox(bgr: np.ndarray, height: int, width: int) -> tuple[np.ndarray, float, tuple[float, float]]:
+    """Resize keeping the aspect ratio and pad (centred, grey 114) to ``height x width``.
+
+    Returns the padded image, the scale applied and the ``(pad_x, pad_y)`` offset of the resized image, so
+    that ``original = (letterboxed - pad) / scale``.
+    """
+    h0, w0 = bgr.shape[:2]
+    scale = min(height / h0, width / w0)
+    new_w, new_h = max(1, round(w0 * scale)), max(1, round(h0 * scale))
+    if (new_w, new_h) != (w0, h0):
+        interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+        resized = cv2.resize(bgr, (new_w, new_h), interpolation=interp)
+    else:
+        resized = bgr
+    pad_x, pad_y = (width - new_w) / 2.0, (height - new_h) / 2.0
+    top, left = round(pad_y - 0.1), round(pad_x - 0.1)
+    bottom, right = height - new_h - top, width - new_w - left
+    out = cv2.copyMakeBorder(resized, top, bottom, left, right, cv2.BORDER_CONSTANT, value=(PAD_VALUE,) * 3)
+    return out, scale, (float(left), float(top))
+
+
+def to_blob(letterboxed_bgr: np.ndarray) -> np.ndarray:
+    """``(1, 3, H, W)`` float32 RGB in [0, 1], the layout Ultralytics exports expect."""
+    rgb = letterboxed_bgr[..., ::-1]
+    return np.ascontiguousarray(rgb.transpose(2, 0, 1)[None], dtype=np.float32) / np.float32(255.0)
+
+
+def nms(boxes_xyxy: np.ndarray, scores: np.ndarray, iou_threshold: float) -> np.ndarray:
+    """Indices kept by greedy non-maximum suppression, highest score first."""
+    order = np.argsort(-scores, kind="stable")
+    x1, y1, x2, y2 = boxes_xyxy.T
+    areas = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
+    keep: list[int] = []
+    while order.size:
+        i = int(order[0])
+        keep.append(i)
+        if order.size == 1:
+            break
+        rest = order[1:]
+        iw = np.clip(np.minimum(x2[i], x2[rest]) - np.maximum(x1[i], x1[rest]), 0, None)
+        ih = np.clip(np.minimum(y2[i], y2[rest]) - np.maximum(y1[i], y1[rest]), 0, None)
+        inter = iw * ih
+        iou = inter / np.maximum(areas[i] + areas[rest] - inter, 1e-9)
+        order = rest[iou <= iou_threshold]
+    return np.asarray(keep, dtype=np.int64)
+
+
+def decode_yolov8(
+    output: np.ndarray,
+    conf: float,
+    iou: float,
+    class_filter: np.ndarray | None = None,
+    max_det: int = 100,
+    agnostic: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Boxes (xyxy, input pixels), confidences and class ids from a YOLOv8 head output ``(1, 4+nc, N)``.
+
+    The first four rows are centre-x, centre-y, width, height; the others are per-class scores (already
+    sigmoid in Ultralytics exports). NMS is class-aware unless ``agnostic``.
+    """
+    pred = np.asarray(output)
+    if pred.ndim == 3:
+        pred = pred[0]
+    pred = pred.T  # (N, 4 + nc)
+    scores_all = pred[:, 4:]
+    class_id = np.argmax(scores_all, axis=1)
+    score = scores_all[np.arange(len(pred)), class_id]
+    keep = score >= conf
+    if class_filter is not None:
+        keep &= np.isin(class_id, class_filter)
+    if not np.any(keep):
+        return np.zeros((0, 4), np.float32), np.zeros(0, np.float32), np.zeros(0, np.int64)
+    cxcywh, score, class_id = pred[keep, :4], score[keep], class_id[keep]
+    xyxy = np.empty_like(cxcywh)
+    xyxy[:, :2] = cxcywh[:, :2] - cxcywh[:, 2:] / 2
+    xyxy[:, 2:] = cxcywh[:, :2] + cxcywh[:, 2:] / 2
+    # Offsetting each class into its own coordinate block makes one NMS pass class-aware.
+    offset = 0.0 if agnostic else class_id[:, None].astype(np.float32) * 8192.0
+    kept = nms(xyxy + offset, score, iou)[:max_det]
+    return xyxy[kept].astype(np.float32), score[kept].astype(np.float32), class_id[kept].astype(np.int64)
+
+
+class _OrtRunner:
+    def __init__(self, onnx_path: Path, threads: int | None) -> None:
+        self.session = make_session(onnx_path, threads)
+        self.input_name = self.session.get_inputs()[0].name
+        self.input_shape = self.session.get_inputs()[0].shape
+
+    def __call__(self, blob: np.ndarray) -> np.ndarray:
+        return self.session.run(None, {self.input_name: blob})[0]
+
+
+class _OpenVinoRunner:
+    def __init__(self, onnx_path: Path, threads: int | None) -> None:
+        import openvino as ov
+
+        core = ov.Core()
+        config = {
+            "INFERENCE_PRECISION_HINT": "f32",
+            "INFERENCE_NUM_THREADS": int(threads or default_threads()),
+        }
+        model = core.read_model(str(onnx_path))
+        self.input_shape = list(model.inputs[0].get_partial_shape().to_shape())
+        self.compiled = core.compile_model(model, "CPU", config)
+        self.request = self.compiled.create_infer_request()
+
+    def __call__(self, blob: np.ndarray) -> np.ndarray:
+        self.request.infer({0: blob})
+        return np.asarray(self.request.get_output_tensor(0).data).copy()
+
+
+class OnnxDetector:
+    """YOLOv8 detector exported to ONNX with a fixed ``(1, 3, H, W)`` input.
+
+    Parameters
+    ----------
+    onnx_path : path of the ONNX file.
+    manifest : its manifest (classes, input size).
+    conf : minimum class score kept.
+    iou : NMS IoU threshold (class-aware).
+    classes : keep only these classes (names or ids); ``None`` keeps all.
+    backend : ``"onnxruntime"`` (default) or ``"openvino"`` (f32).
+    threads : intra-op threads (default: ``AVTL_THREADS`` or up to 4).
+    max_det : most boxes returned per image.
+    """
+
+    def __init__(
+        self,
+        onnx_path: str | Path,
+        manifest: Manifest,
+        conf: float = 0.25,
+        iou: float = 0.45,
+        classes=None,
+        backend: str = "onnxruntime",
+        threads: int | None = None,
+        max_det: int = 100,
+    ) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown detector backend {backend!r}; choose from {BACKENDS}")
+        if manifest.kind != "detector":
+            raise ValueError(f"{onnx_path}: manifest kind is {manifest.kind!r}, not 'detector'")
+        self.onnx_path = Path(onnx_path)
+        self.manifest = manifest
+        self.conf = float(conf)
+        self.iou = float(iou)
+        self.backend = backend
+        self.max_det = int(max_det)
+        self.class_names: tuple[str, ...] = tuple(manifest.classes)
+        self._runner = (_OrtRunner if backend == "onnxruntime" else _OpenVinoRunner)(self.onnx_path, threads)
+        self.input_size = self._resolve_input_size(manifest, self._runner.input_shape)
+        self.class_filter = self._resolve_classes(classes)
+
+    @classmethod
+    def load(
+        cls,
+        name_or_path: str | Path,
+        conf: float = 0.25,
+        iou: float = 0.45,
+        classes=None,
+        backend: str = "onnxruntime",
+        threads: int | None = None,
+        max_det: int = 100,
+    ) -> OnnxDetector:
+        """A shipped model by name (``ptl-detector-single``, ``-multi``) or an .onnx / .json path."""
+        onnx_path = resolve_model(name_or_path)
+        manifest, onnx_path = load_manifest(onnx_path)
+        return cls(onnx_path, manifest, conf, iou, classes, backend, threads, max_det)
+
+    @staticmethod
+    def _resolve_input_size(manifest: Manifest, shape) -> tuple[int, int]:
+        h, w = manifest.input.get("height"), manifest.input.get("width")
+        if h is None or w is None:
+            if len(shape) == 4 and isinstance(shape[2], int) and isinstance(shape[3], int):
+                h, w = shape[2], shape[3]
+            else:
+                raise ValueError(
+                    "detector manifest gives no input height/width and the ONNX input is dynamic"
+                )
+        return int(h), int(w)
+
+    def _resolve_classes(self, classes) -> np.ndarray | None:
+        if classes is None:
+            return None
+        if isinstance(classes, (str, int)):
+            classes = [classes]
+        ids = []
+        for c in classes:
+            if isinstance(c, str) and not c.isdigit():
+                if c not in self.class_names:
+                    raise ValueError(f"class {c!r} not in the detector's classes {self.class_names}")
+                ids.append(self.class_names.index(c))
+            else:
+                i = int(c)
+                if not 0 <= i < len(self.class_names):
+                    raise ValueError(f"class id {i} out of range for {self.class_names}")
+                ids.append(i)
+        return np.asarray(sorted(set(ids)), dtype=np.int64)
+
+    def preprocess(self, bgr: np.ndarray) -> tuple[np.ndarray, float, tuple[float, float]]:
+        h, w = self.input_size
+        boxed, scale, pad = letterbox(bgr, h, w)
+        return to_blob(boxed), scale, pad
+
+    def raw(self, blob: np.ndarray) -> np.ndarray:
+        """The model's raw output for a prepared blob."""
+        return self._runner(blob)
+
+    def detect(self, bgr: np.ndarray) -> Detections:
+        """Boxes of one BGR uint8 image in its own pixel coordinates, most confident first."""
+        if bgr is None or bgr.ndim != 3 or bgr.shape[2] != 3:
+            raise ValueError(
+                f"detect expects a (H, W, 3) BGR image, got {None if bgr is None else bgr.shape}"
+            )
+        blob, scale, (pad_x, pad_y) = self.preprocess(bgr)
+        out = self._runner(blob)
+        xyxy, score, cls = decode_yolov8(out, self.conf, self.iou, self.class_filter, self.max_det)
+        if len(score):
+            xyxy[:, [0, 2]] = (xyxy[:, [0, 2]] - pad_x) / scale
+            xyxy[:, [1, 3]] = (xyxy[:, [1, 3]] - pad_y) / scale
+            h0, w0 = bgr.shape[:2]
+            xyxy[:, [0, 2]] = np.clip(xyxy[:, [0, 2]], 0, w0)
+            xyxy[:, [1, 3]] = np.clip(xyxy[:, [1, 3]], 0, h0)
+        return Detections(xyxy, score, cls, self.class_names)
+
+    def __repr__(self) -> str:
+        h, w = self.input_size
+        return (
+            f"OnnxDetector({self.onnx_path.name}, classes={self.class_names}, input={h}x{w}, "
+            f"conf={self.conf}, iou={self.iou}, backend={self.backend})"
+        )
