@@ -1,0 +1,244 @@
+"""Labelled videos: ``NAME.mp4`` beside ``NAME.labels.csv`` and, optionally, ``NAME.boxes.csv``.
+
+``NAME.labels.csv`` — one row per labelled interval ``[start_s, end_s)``::
+
+    start_s,end_s,state,condition
+    0.0,12.5,red,stationary
+    12.5,20.0,green,stationary
+
+``state`` is ``red``, ``green`` or ``none``; ``condition`` is ``stationary``, ``occluded`` or ``moving``.
+
+``NAME.boxes.csv`` — per-frame ground truth of the PTL housing::
+
+    frame,time_s,x1,y1,x2,y2,visible,lit_x1,lit_y1,lit_x2,lit_y2
+    0,0.0,901.5,402.0,925.0,466.0,1.0,904.0,405.0,922.0,432.0
+    1,0.0333,,,,,0.0,,,,
+
+One row per frame. ``x1..y2`` (pixels) are empty when the housing is out of the picture; ``visible`` is the
+unoccluded fraction of the housing (0 = in the picture but fully hidden); ``lit_*`` is the lit figure's box
+and is empty when neither aspect is lit. Columns after these are kept in :attr:`GroundTruthBox.extra`.
+
+Out-of-view frames have no :class:`~avtl.core.types.GroundTruthBox` (its ``xyxy`` is not optional):
+:func:`read_boxes` skips them and :func:`write_boxes` writes them as empty rows when told ``n_frames``.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..core.types import Condition, GroundTruthBox, Interval, LightState
+from ._common import VIDEO_EXTS, DatasetFormatError, fmt_float
+
+LABEL_COLUMNS = ("start_s", "end_s", "state", "condition")
+BOX_COLUMNS = ("frame", "time_s", "x1", "y1", "x2", "y2", "visible", "lit_x1", "lit_y1", "lit_x2", "lit_y2")
+LABEL_STATES = (LightState.RED, LightState.GREEN, LightState.NONE)
+
+
+def _read_rows(path: Path, required: tuple[str, ...]):
+    with open(path, encoding="utf-8-sig", newline="") as handle:
+        reader = csv.DictReader(handle)
+        header = [h.strip() for h in (reader.fieldnames or [])]
+        missing = [c for c in required if c not in header]
+        if missing:
+            raise DatasetFormatError(path, f"header {header} lacks column(s) {missing}", 1)
+        reader.fieldnames = header
+        for row in reader:
+            yield reader.line_num, {k: (v.strip() if isinstance(v, str) else v) for k, v in row.items()}
+
+
+def write_labels(csv_path: str | os.PathLike, intervals: list[Interval]) -> Path:
+    """Write intervals as ``start_s,end_s,state,condition`` with a header (times written exactly)."""
+    p = Path(csv_path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    with open(p, "w", encoding="utf-8", newline="") as handle:
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(LABEL_COLUMNS)
+        for iv in intervals:
+            state = LightState(iv.state)
+            if state not in LABEL_STATES:
+                raise ValueError(f"{p}: ground-truth state must be red, green or none, got {state.value!r}")
+            writer.writerow(
+                [fmt_float(iv.start_s), fmt_float(iv.end_s), state.value, Condition(iv.condition).value]
+            )
+    return p
+
+
+def read_labels(csv_path: str | os.PathLike) -> list[Interval]:
+    """Read a labels CSV; rows must have ``start_s < end_s`` and known state/condition names."""
+    p = Path(csv_path)
+    out = []
+    for line, row in _read_rows(p, LABEL_COLUMNS):
+        try:
+            start, end = float(row["start_s"]), float(row["end_s"])
+        except (TypeError, ValueError):
+            raise DatasetFormatError(
+                p, f"times must be numbers, got {row['start_s']!r}, {row['end_s']!r}", line
+            ) from None
+        state_text = (row["state"] or "").lower()
+        if state_text not in {s.value for s in LABEL_STATES}:
+            raise DatasetFormatError(p, f"state must be red, green or none, got {row['state']!r}", line)
+        try:
+            condition = Condition((row["condition"] or "").lower())
+        except ValueError:
+            raise DatasetFormatError(
+                p, f"condition must be stationary, occluded or moving, got {row['condition']!r}", line
+            ) from None
+        if not end > start:
+            raise DatasetFormatError(p, f"end_s {end} is not after start_s {start}", line)
+        out.append(Interval(start, end, LightState(state_text), condition))
+    return out
+
+
+def label_at(intervals: list[Interval], time_s: float) -> Interval | None:
+    """The interval containing ``time_s`` (first match), or None if the time is unlabelled."""
+    for iv in intervals:
+        if iv.contains(time_s):
+            return iv
+    return None
+
+
+def _box_row(box: GroundTruthBox, extra_keys: list[str]) -> list[str]:
+    lit = box.lit_xyxy
+    row = [str(int(box.frame_index)), fmt_float(box.time_s)]
+    row += [fmt_float(v) for v in box.xyxy]
+    row.append(fmt_float(box.visible))
+    row += [fmt_float(v) for v in lit] if lit is not None else ["", "", "", ""]
+    row += [str(box.extra.get(k, "")) for k in extra_keys]
+    return row
+
+
+def write_boxes(
+    csv_path: str | os.PathLike,
+    boxes: list[GroundTruthBox],
+    n_frames: int | None = None,
+    fps: float | None = None,
+) -> Path:
+    """Write per-frame ground-truth boxes, sorted by frame.
+
+    With ``n_frames`` (and ``fps`` for their times) frames that have no box get an empty row (housing out of
+    view), so the file has exactly one row per frame. Keys of ``extra`` become extra columns.
+    """
+    p = Path(csv_path)
+    by_frame = {}
+    for box in boxes:
+        if box.frame_index in by_frame:
+            raise ValueError(f"{p}: two boxes for frame {box.frame_index}")
+        by_frame[int(box.frame_index)] = box
+    extra_keys = sorted({k for b in boxes for k in b.extra})
+    if n_frames is not None and fps is None:
+        raise ValueError(f"{p}: n_frames needs fps to time the out-of-view frames")
+    frames = range(int(n_frames)) if n_frames is not None else sorted(by_frame)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    with open(p, "w", encoding="utf-8", newline="") as handle:
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(list(BOX_COLUMNS) + extra_keys)
+        for index in frames:
+            box = by_frame.get(index)
+            if box is not None:
+                writer.writerow(_box_row(box, extra_keys))
+            else:
+                empty = [str(index), fmt_float(index / float(fps)), "", "", "", "", fmt_float(0.0)]
+                writer.writerow(empty + ["", "", "", ""] + [""] * len(extra_keys))
+        if n_frames is not None:
+            beyond = sorted(i for i in by_frame if i >= n_frames or i < 0)
+            if beyond:
+                raise ValueError(f"{p}: boxes for frames {beyond[:5]} outside 0..{n_frames - 1}")
+    return p
+
+
+def _maybe_number(text: str):
+    try:
+        value = float(text)
+    except ValueError:
+        return text
+    return int(value) if value.is_integer() and "." not in text and "e" not in text.lower() else value
+
+
+def read_boxes(csv_path: str | os.PathLike) -> list[GroundTruthBox]:
+    """Read per-frame ground truth; rows with empty ``x1..y2`` (housing out of view) are skipped."""
+    p = Path(csv_path)
+    out = []
+    for line, row in _read_rows(p, BOX_COLUMNS):
+        coords = [row[c] for c in ("x1", "y1", "x2", "y2")]
+        if not any(coords):
+            continue
+        lit_text = [row[c] for c in ("lit_x1", "lit_y1", "lit_x2", "lit_y2")]
+        try:
+            xyxy = tuple(float(v) for v in coords)
+            lit = tuple(float(v) for v in lit_text) if any(lit_text) else None
+            visible = float(row["visible"]) if row["visible"] else 1.0
+            frame, time_s = int(row["frame"]), float(row["time_s"])
+        except (TypeError, ValueError):
+            raise DatasetFormatError(p, "box fields must be numbers (or all empty)", line) from None
+        extra = {k: _maybe_number(v) for k, v in row.items() if k not in BOX_COLUMNS and k is not None and v}
+        out.append(GroundTruthBox(frame, time_s, xyxy, visible, lit, extra))
+    return out
+
+
+@dataclass(frozen=True)
+class LabelledVideo:
+    """A video with its labels CSV and, if present, its per-frame boxes CSV."""
+
+    video: Path
+    labels: Path
+    boxes: Path | None = None
+
+    @property
+    def name(self) -> str:
+        return self.video.stem
+
+    def read_labels(self) -> list[Interval]:
+        return read_labels(self.labels)
+
+    def read_boxes(self) -> list[GroundTruthBox] | None:
+        return read_boxes(self.boxes) if self.boxes is not None else None
+
+
+def labels_path_for(video: str | os.PathLike) -> Path:
+    v = Path(video)
+    return v.with_name(f"{v.stem}.labels.csv")
+
+
+def boxes_path_for(video: str | os.PathLike) -> Path:
+    v = Path(video)
+    return v.with_name(f"{v.stem}.boxes.csv")
+
+
+def find_labelled_videos(directory: str | os.PathLike, recursive: bool = False) -> list[LabelledVideo]:
+    """Every ``NAME.<video ext>`` in ``directory`` that has a ``NAME.labels.csv`` beside it, sorted by path.
+
+    Videos without labels are left out; a file that is given as a single video is accepted too.
+    """
+    d = Path(directory)
+    if d.is_file():
+        candidates = [d]
+    elif d.is_dir():
+        pattern = "**/*" if recursive else "*"
+        candidates = sorted(p for p in d.glob(pattern) if p.is_file() and p.suffix.lower() in VIDEO_EXTS)
+    else:
+        raise FileNotFoundError(f"{d}: no such file or directory")
+    found = []
+    for video in candidates:
+        labels = labels_path_for(video)
+        if labels.exists():
+            boxes = boxes_path_for(video)
+            found.append(LabelledVideo(video, labels, boxes if boxes.exists() else None))
+    return found
+
+
+__all__ = [
+    "BOX_COLUMNS",
+    "LABEL_COLUMNS",
+    "LabelledVideo",
+    "boxes_path_for",
+    "find_labelled_videos",
+    "label_at",
+    "labels_path_for",
+    "read_boxes",
+    "read_labels",
+    "write_boxes",
+    "write_labels",
+]
