@@ -8,11 +8,15 @@ start. A robot that knows *when* green began can refuse to start crossing on a g
 samples apart):
 
 1. a *burst*: a frame whose energy above ``high_hz`` rises ``burst_db`` over the running median of that band
-   (the background) and dominates the frame (at least ``high_ratio`` of the frame's energy);
-2. followed, within ``decay_s``, by a frame whose energy between ``tone_lo_hz`` and ``tone_hi_hz`` (the
-   ~500 Hz tone) rises ``tone_db`` over its own background and dominates that frame.
+   (the background) and dominates the frame (at least ``high_ratio`` of the frame's energy above
+   ``floor_hz``: the robot's footsteps and motor rumble below it must not mask the alert);
+2. followed, within ``decay_s`` of the burst's end, by at least ``min_tone_s`` of frames whose energy
+   between ``tone_lo_hz`` and ``tone_hi_hz`` (the ~500 Hz tone) stays ``tone_db`` over its own background
+   and holds ``tone_ratio`` of the frame (gaps of up to ``max_tone_gap`` frames, a tick or a footstep, are
+   bridged).
 
-Walk ticks are broadband clicks without the low-tone tail, footsteps and motor noise are low-frequency
+A walk tick is also a click followed by a tone near 500 Hz, but its tone dies away within a few tens of
+milliseconds while the alert's holds for 100-200 ms; footsteps and motor noise are low-frequency
 without the burst, and traffic is slow-varying, so the pair (burst, then tone) is specific. Detections closer
 than ``refractory_s`` to the previous one are merged. The detector is streaming: feed consecutive sample
 blocks of any size with :meth:`push`; it returns the onset times (of the burst frame's start) found so far.
@@ -29,6 +33,7 @@ import numpy as np
 @dataclass(frozen=True)
 class OnsetConfig:
     sample_rate: int = 16000
+    floor_hz: float = 300.0
     frame_length: int = 256
     hop: int = 128
     high_hz: float = 2000.0
@@ -37,8 +42,10 @@ class OnsetConfig:
     burst_db: float = 12.0
     high_ratio: float = 0.5
     tone_db: float = 10.0
-    tone_ratio: float = 0.4
-    decay_s: float = 0.25
+    tone_ratio: float = 0.3
+    min_tone_s: float = 0.05
+    max_tone_gap: int = 1
+    decay_s: float = 0.12
     background_s: float = 1.5
     refractory_s: float = 3.0
 
@@ -55,11 +62,13 @@ class OnsetDetector:
         freqs = np.fft.rfftfreq(c.frame_length, 1.0 / c.sample_rate)
         self._high = freqs >= c.high_hz
         self._tone = (freqs >= c.tone_lo_hz) & (freqs <= c.tone_hi_hz)
+        self._above = freqs >= c.floor_hz
         self._window = np.hanning(c.frame_length).astype(np.float32)
         n_bg = max(3, int(round(c.background_s * c.sample_rate / c.hop)))
         self._bg_high: deque[float] = deque(maxlen=n_bg)
         self._bg_tone: deque[float] = deque(maxlen=n_bg)
         self._decay_frames = max(1, int(round(c.decay_s * c.sample_rate / c.hop)))
+        self._min_tone_frames = max(1, int(round(c.min_tone_s * c.sample_rate / c.hop)))
         self.reset()
 
     def reset(self) -> None:
@@ -68,6 +77,8 @@ class OnsetDetector:
         self._frame_no = 0
         self._burst_frame: int | None = None
         self._last_burst_frame = -10
+        self._tone_run = 0
+        self._tone_gap = 0
         self._last_onset_s: float | None = None
         self._bg_high.clear()
         self._bg_tone.clear()
@@ -83,7 +94,7 @@ class OnsetDetector:
         idx = np.arange(c.frame_length)[None, :] + c.hop * np.arange(n)[:, None]
         frames = self._pending[idx] * self._window
         power = np.abs(np.fft.rfft(frames, axis=1)) ** 2
-        total = power.sum(axis=1) + 1e-12
+        total = power[:, self._above].sum(axis=1) + 1e-12
         high = power[:, self._high].sum(axis=1)
         tone = power[:, self._tone].sum(axis=1)
         for k in range(n):
@@ -103,27 +114,37 @@ class OnsetDetector:
         bg_tone = float(np.median(self._bg_tone)) if self._bg_tone else None
         warm = len(self._bg_high) >= self._bg_high.maxlen // 3
         if warm:
-            if self._burst_frame is not None and self._frame_no - self._burst_frame > self._decay_frames:
+            if self._burst_frame is not None and self._frame_no - self._last_burst_frame > self._decay_frames:
                 self._burst_frame = None
             rise_high = 10 * np.log10((high + 1e-12) / (bg_high + 1e-12))
             rise_tone = 10 * np.log10((tone + 1e-12) / (bg_tone + 1e-12))
-            if rise_high >= c.burst_db and high / total >= c.high_ratio:
+            is_burst = rise_high >= c.burst_db and high / total >= c.high_ratio
+            is_tone = rise_tone >= c.tone_db and tone / total >= c.tone_ratio
+            if is_burst:
                 # a burst run starts here unless the previous frame was part of it: the latest burst before
-                # the tone is the alert (an earlier click is a walk tick)
+                # the tone is the alert's (an earlier click is a walk tick)
                 if self._burst_frame is None or self._last_burst_frame != self._frame_no - 1:
                     self._burst_frame = self._frame_no
                 self._last_burst_frame = self._frame_no
-            elif (
-                self._burst_frame is not None
-                and self._frame_no > self._burst_frame
-                and rise_tone >= c.tone_db
-                and tone / total >= c.tone_ratio
-            ):
-                t = self._burst_frame * c.hop / c.sample_rate
-                if self._last_onset_s is None or t - self._last_onset_s >= c.refractory_s:
-                    onset = t
-                    self._last_onset_s = t
-                self._burst_frame = None
+                if self._tone_run:
+                    self._tone_gap += 1
+            elif self._burst_frame is not None and is_tone:
+                # the alert's tone holds steady; a walk tick's tone dies away within a few frames
+                self._tone_run += 1
+                self._tone_gap = 0
+                if self._tone_run >= self._min_tone_frames:
+                    t = self._burst_frame * c.hop / c.sample_rate
+                    if self._last_onset_s is None or t - self._last_onset_s >= c.refractory_s:
+                        onset = t
+                        self._last_onset_s = t
+                    self._burst_frame = None
+                    self._tone_run = 0
+            elif self._tone_run > 0:
+                # one frame masked by a tick or a footstep does not end the tone; two do
+                self._tone_gap += 1
+                if self._tone_gap > c.max_tone_gap:
+                    self._burst_frame = None
+                    self._tone_run = 0
         self._bg_high.append(high)
         self._bg_tone.append(tone)
         return onset
