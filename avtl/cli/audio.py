@@ -1,5 +1,208 @@
-"""Placeholder until its owner lands the command; replaced, not extended."""
+"""``avtl audio ...``: evaluate an audio model, run the paper's MFCC sweep, time and apply a model."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from avtl.cli.common import add_seed, progress
+from avtl.cli.train_audio import add_audio_data_args, add_split_args
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    return tuple(int(x) for x in text.split(",") if x.strip())
+
+
+def _float_list(text: str) -> tuple[float, ...]:
+    return tuple(float(x) for x in text.split(",") if x.strip())
+
+
+def _str_list(text: str) -> tuple[str, ...]:
+    return tuple(x.strip() for x in text.split(",") if x.strip())
 
 
 def register(subparsers) -> None:
-    pass
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+
+    p = subparsers.add_parser(
+        "evaluate",
+        help="accuracy of an audio model on class folders, red.wav/green.wav or labelled videos",
+        description=(
+            "Cut each recording (or each labelled video's audio track) into consecutive frames of the "
+            "model's frame length, predict each, and report overall and per-class accuracy, the confusion "
+            "matrix, and for videos the accuracy per condition. Video frames take the label at their "
+            "midpoint; frames labelled none are skipped."
+        ),
+        formatter_class=fmt,
+    )
+    p.add_argument("model", help="model name (audio-rf-au) or path to MODEL.onnx / MODEL.json")
+    p.add_argument(
+        "data", type=Path, help="folder (red.wav+green.wav, red/ green/, or NAME.mp4+NAME.labels.csv)"
+    )
+    p.add_argument("--max-seconds", type=float, default=None, help="per file, for audio files only")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--out", type=Path, default=None, help="also write the JSON report here")
+    p.set_defaults(func=run_evaluate)
+
+    p = subparsers.add_parser(
+        "sweep",
+        help="the paper's cross-comparison: classifier x N MFCC x deltas x frame length",
+        description=(
+            "Train and score every cell of the grid on a leakage-free 70/30 split; writes sweep.csv, "
+            "sweep.json, mfcc_cross.png (accuracy vs N per classifier and frame length, one panel per delta "
+            "setting) and frame_length_table.md/.tex (N=24, no deltas). Features are extracted once per "
+            "frame length and sliced for every N and delta setting."
+        ),
+        formatter_class=fmt,
+    )
+    add_audio_data_args(p)
+    p.add_argument("--classifiers", type=_str_list, default=("rf", "knn"), help="comma-separated: rf,knn")
+    p.add_argument(
+        "--n-mfcc", type=_int_list, default=(10, 12, 14, 16, 18, 20, 24, 28), help="comma-separated N"
+    )
+    p.add_argument("--deltas", type=_int_list, default=(0, 1, 2), help="comma-separated delta settings")
+    p.add_argument("--frames-ms", type=_float_list, default=(250, 500, 750, 1000), help="comma-separated ms")
+    p.add_argument("--summary", choices=("mean", "mean+std"), default="mean", help="per-frame summary")
+    p.add_argument("--n-estimators", type=int, default=100, help="RF trees")
+    p.add_argument("--max-depth", type=int, default=16, help="RF maximum depth (0 = unlimited)")
+    p.add_argument("--neighbors", type=int, default=5, help="k for k-NN")
+    p.add_argument("--jobs", type=int, default=2, help="parallel fits (processes)")
+    add_split_args(p)
+    add_seed(p)
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.set_defaults(func=run_sweep)
+
+    p = subparsers.add_parser(
+        "timing",
+        help="milliseconds per audio frame: MFCC and classifier separately (single-frame hot path)",
+        formatter_class=fmt,
+    )
+    p.add_argument("model", nargs="?", default="audio-rf-au", help="model name or path")
+    p.add_argument("--n", type=int, default=2000, help="frames to time")
+    p.add_argument("--threads", type=int, default=1, help="ONNX Runtime intra-op threads")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=run_timing)
+
+    p = subparsers.add_parser(
+        "classify",
+        help="per-frame red/green probabilities of a sound file or a video's audio track",
+        formatter_class=fmt,
+    )
+    p.add_argument("model", help="model name or path")
+    p.add_argument("media", type=Path, help="audio or video file")
+    p.add_argument("--csv", type=Path, default=None, help="write start_s,end_s,p_red,p_green,state here")
+    p.set_defaults(func=run_classify)
+
+
+def run_evaluate(args) -> int:
+    from avtl.evaluation.audio import evaluate_audio_model, format_report
+
+    with progress(desc="files", unit="file", total=0) as bar:
+        report = evaluate_audio_model(args.model, args.data, args.max_seconds, progress=bar)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=2) + "\n")
+    print(json.dumps(report, indent=2) if args.json else format_report(report))
+    return 0
+
+
+def run_sweep(args) -> int:
+    from avtl.core.mfcc import MfccConfig
+    from avtl.evaluation.sweep import SweepGrid, run_sweep, write_sweep_outputs
+    from avtl.train.audio import CLASSIFIERS, load_recordings
+
+    unknown = set(args.classifiers) - set(CLASSIFIERS)
+    if unknown:
+        raise ValueError(f"unknown classifiers {sorted(unknown)}; choose from {CLASSIFIERS}")
+    if any(d not in (0, 1, 2) for d in args.deltas):
+        raise ValueError("--deltas takes values from 0, 1, 2")
+    grid = SweepGrid(tuple(args.classifiers), tuple(args.n_mfcc), tuple(args.deltas), tuple(args.frames_ms))
+    recordings = load_recordings(args.red, args.green, args.data, args.sample_rate, args.max_seconds)
+    base = MfccConfig(sample_rate=args.sample_rate, summary=args.summary)
+    with progress(desc="sweep", unit="model", total=grid.size) as bar:
+        result = run_sweep(
+            recordings,
+            grid,
+            seed=args.seed,
+            jobs=args.jobs,
+            base_config=base,
+            split_params={
+                "test_fraction": args.test_fraction,
+                "n_blocks": args.blocks,
+                "guard_s": args.guard_s,
+            },
+            classifier_params={
+                "rf": {"n_estimators": args.n_estimators, "max_depth": args.max_depth or None},
+                "knn": {"n_neighbors": args.neighbors},
+            },
+            progress=bar,
+        )
+    result.settings["data"] = {
+        "red": str(args.red) if args.red else None,
+        "green": str(args.green) if args.green else None,
+        "data": str(args.data) if args.data else None,
+        "max_seconds_per_class": args.max_seconds,
+    }
+    paths = write_sweep_outputs(result, args.out)
+    print(paths["table"].read_text())
+    best = result.best()
+    print(
+        f"best: {best['classifier']} N={best['n_mfcc']} deltas={best['deltas']} {best['frame_ms']:g} ms "
+        f"-> {100 * best['accuracy']:.2f}%"
+    )
+    for key, path in paths.items():
+        print(f"wrote {key}: {path}")
+    return 0
+
+
+def run_timing(args) -> int:
+    from avtl.evaluation.audio import measure_latency
+    from avtl.models.audio_classifier import AudioClassifier
+
+    clf = AudioClassifier.load(args.model, threads=args.threads)
+    t = measure_latency(clf, n=args.n)
+    t["model"] = str(clf.path)
+    if args.json:
+        print(json.dumps(t, indent=2))
+        return 0
+    print(
+        f"{clf.path.name}: {t['frame_s'] * 1000:g} ms frames at {t['sample_rate']} Hz, "
+        f"{t['n']} single-frame calls\n"
+        f"  MFCC       {t['mfcc_ms_median']:.3f} ms median ({t['mfcc_ms_mean']:.3f} mean)\n"
+        f"  classifier {t['classifier_ms_median']:.3f} ms median ({t['classifier_ms_mean']:.3f} mean)\n"
+        f"  total      {t['total_ms_median']:.3f} ms median"
+    )
+    return 0
+
+
+def run_classify(args) -> int:
+    import csv
+
+    import numpy as np
+
+    from avtl.core.types import BINARY_CLASSES
+    from avtl.media import read_audio
+    from avtl.models.audio_classifier import AudioClassifier
+
+    clf = AudioClassifier.load(args.model)
+    samples = read_audio(args.media, sample_rate=clf.sample_rate)
+    starts, proba = clf.predict_proba_signal(samples)
+    states = [BINARY_CLASSES[i] for i in np.argmax(proba, axis=1)] if len(proba) else []
+    rows = [
+        (float(s), float(s) + clf.frame_s, float(p[0]), float(p[1]), st)
+        for s, p, st in zip(starts, proba, states, strict=True)
+    ]
+    if args.csv:
+        args.csv.parent.mkdir(parents=True, exist_ok=True)
+        with open(args.csv, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["start_s", "end_s", "p_red", "p_green", "state"])
+            w.writerows([(f"{a:.3f}", f"{b:.3f}", f"{r:.4f}", f"{g:.4f}", st) for a, b, r, g, st in rows])
+        print(f"wrote {len(rows)} frames to {args.csv}")
+    else:
+        for a, b, r, g, st in rows:
+            print(f"{a:8.2f}-{b:8.2f}s  red {r:.3f}  green {g:.3f}  {st}")
+    n_red = sum(1 for r in rows if r[4] == "red")
+    print(f"{len(rows)} frames: {n_red} red, {len(rows) - n_red} green")
+    return 0
