@@ -1,5 +1,87 @@
-"""Placeholder until its owner lands the command; replaced, not extended."""
+"""``avtl synth images``: the ImVisible-like synthetic image set in YOLO format."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+from avtl.cli.common import add_out, add_seed, progress
 
 
 def register(subparsers) -> None:
-    pass
+    p = subparsers.add_parser(
+        "images",
+        help="generate an ImVisible-like PTL image set (YOLO single- and two-class, CSV, crops)",
+        description=(
+            "Generate synthetic crossings seen from a robot's height with Australian PTL housings, in the "
+            "paper's proportions (1477 red : 1303 green : 412 without PTL). Writes OUT/single (class ptl) "
+            "and "
+            "OUT/multi (classes red, green) YOLO datasets with 70/15/15 splits, OUT/imvisible.csv, "
+            "OUT/crops/{red,green}/, OUT/annotations.jsonl and OUT/manifest.json."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    add_out(p, help="output folder (created)")
+    p.add_argument("--n", type=int, default=2000, help="number of images")
+    add_seed(p)
+    p.add_argument("--width", type=int, default=960, help="image width (px)")
+    p.add_argument("--height", type=int, default=540, help="image height (px)")
+    p.add_argument(
+        "--min-housing",
+        type=float,
+        default=15.0,
+        help="smallest housing height, px at 1080p (scales with --height)",
+    )
+    p.add_argument("--max-housing", type=float, default=300.0, help="largest housing height, px at 1080p")
+    p.add_argument(
+        "--two-ptl", type=float, default=0.08, help="fraction of PTL images with a second, far PTL"
+    )
+    p.add_argument("--occlusion", type=float, default=0.12, help="fraction of PTL images partly occluded")
+    p.add_argument(
+        "--na-fraction",
+        type=float,
+        default=0.0,
+        help="fraction of housings in North-American style (hand/white)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="worker processes (output is identical)",
+    )
+    p.add_argument("--preview", action="store_true", help="also write OUT/preview.png, a contact sheet")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from avtl.synth.images import ImageSetOptions, generate_images
+
+    if not 0 <= args.two_ptl <= 1 or not 0 <= args.occlusion <= 1 or not 0 <= args.na_fraction <= 1:
+        raise ValueError("--two-ptl, --occlusion and --na-fraction are fractions in [0, 1]")
+    if not 4 <= args.min_housing <= args.max_housing:
+        raise ValueError("need 4 <= --min-housing <= --max-housing")
+    opts = ImageSetOptions(
+        n=args.n,
+        seed=args.seed,
+        width=args.width,
+        height=args.height,
+        min_housing_px=args.min_housing,
+        max_housing_px=args.max_housing,
+        two_ptl_fraction=args.two_ptl,
+        occlusion_fraction=args.occlusion,
+        na_fraction=args.na_fraction,
+        workers=args.workers,
+    )
+    manifest = generate_images(args.out, opts, preview=args.preview, progress=progress)
+    c = manifest["counts"]
+    print(
+        f"wrote {c['images']} images to {args.out} in {manifest['elapsed_s']:.1f} s: "
+        f"{json.dumps(c['by_state'])} splits {json.dumps(c['by_split'])} boxes {json.dumps(c['boxes'])}"
+    )
+    print(
+        f"  single-class: {args.out / 'single' / 'data.yaml'}   two-class: {args.out / 'multi' / 'data.yaml'}"
+    )
+    if args.preview:
+        print(f"  preview: {args.out / 'preview.png'}")
+    return 0

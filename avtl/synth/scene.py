@@ -87,7 +87,7 @@ class Street:
 
 
 def _c(v) -> tuple[int, int, int]:
-    return tuple(int(np.clip(round(float(x)), 0, 255)) for x in v)
+    return tuple(min(255, max(0, round(float(x)))) for x in v)
 
 
 def _jitter(rng, bgr, amount=12):
@@ -267,22 +267,26 @@ def make_street(
     camera_height_m: float | None = None,
     backlight: bool | None = None,
     n_vehicles: int | None = None,
+    hfov_deg: float | None = None,
+    horizon_frac: float | None = None,
 ) -> Street:
     """Generate one street scene ``width x height`` under ``lighting`` ("day", "dusk" or "night").
 
     ``crossing_distance_m`` is the distance to the far kerb (drawn 5-28 m when None) and sets the size of the
     housing at the main anchor; ``backlight`` forces a low sun in frame; ``n_vehicles`` forces the number of
-    vehicles on the road. The main anchors are kept clear of parked vehicles so that occlusion is something
+    vehicles on the road; ``hfov_deg`` (62-78 when None) and ``horizon_frac`` (horizon row / height, 0.55-0.68
+    when None; larger = camera pitched further up) fix the camera.
+    The main anchors are kept clear of parked vehicles so that occlusion is something
     callers add on purpose.
     """
     if lighting not in LIGHTINGS:
         raise ValueError(f"lighting must be one of {LIGHTINGS}, not {lighting!r}")
     W, H = int(width), int(height)
-    hfov = math.radians(rng.uniform(62, 78))
+    hfov = math.radians(hfov_deg if hfov_deg is not None else rng.uniform(62, 78))
     f = W / 2 / math.tan(hfov / 2)
     cam_h = camera_height_m if camera_height_m is not None else rng.uniform(0.3, 0.6)
     # pitched slightly up to see the signal heads: the horizon sits below the image centre
-    horizon = H * rng.uniform(0.55, 0.68)
+    horizon = H * (horizon_frac if horizon_frac is not None else rng.uniform(0.55, 0.68))
     D = crossing_distance_m if crossing_distance_m is not None else float(rng.uniform(5.0, 28.0))
     footpath = rng.uniform(3.0, 5.5)
     Db = D + footpath
@@ -451,13 +455,10 @@ def make_street(
         wear = paint * rng.uniform(0.8, 1.0)
         _poly(alb, [p0, p1, p2, p3], wear)
         d -= 2 * stripe
-    near_pt = proj(xc, near_d, 0)
+    near_pt = proj(xc, near_d * 0.5, 0)
     far_pt = proj(xc, D, 0)
-    # the visible part of the midline starts where it enters the image
-    if near_pt[1] > H:
-        t = (H - far_pt[1]) / (near_pt[1] - far_pt[1])
-        near_pt = (far_pt[0] + t * (near_pt[0] - far_pt[0]), float(H - 1))
-    midline = (float(near_pt[0]), float(near_pt[1]), float(far_pt[0]), float(far_pt[1]))
+    # ImVisible's midline is the visible part: clip the segment to the image
+    midline = clip_segment(near_pt, far_pt, W, H) or (float(far_pt[0]), float(far_pt[1])) * 2
 
     # --- anchors: PTL poles at the far kerb at either end of the crossing line, and a far one
     anchors: list[PoleAnchor] = []
@@ -595,6 +596,8 @@ def make_street(
         a1 = proj(lat + length, vd, 0)
         if a1[0] < 0 or a0[0] > W:
             continue
+        if vd < 7.0 and rng.random() < 0.75:
+            continue  # near-lane cars fill half the frame from a robot's height: keep them rare
         if any(
             a0[0] - 5 < an.x < a1[0] + 5 and a0[1] < an.bottom_y + 5 for an in anchors if an.role != "far"
         ):
@@ -642,6 +645,26 @@ def make_street(
         sun_xy=sun,
         distractors=distractors,
     )
+
+
+def clip_segment(p0, p1, width, height):
+    """The part of segment p0-p1 inside the image (Liang-Barsky), as (x1, y1, x2, y2), or None."""
+    x0, y0 = p0
+    dx, dy = p1[0] - x0, p1[1] - y0
+    t0, t1 = 0.0, 1.0
+    for p, q in ((-dx, x0), (dx, width - 1 - x0), (-dy, y0), (dy, height - 1 - y0)):
+        if abs(p) < 1e-12:
+            if q < 0:
+                return None
+            continue
+        t = q / p
+        if p < 0:
+            t0 = max(t0, t)
+        else:
+            t1 = min(t1, t)
+    if t0 > t1:
+        return None
+    return (float(x0 + t0 * dx), float(y0 + t0 * dy), float(x0 + t1 * dx), float(y0 + t1 * dy))
 
 
 def hsv_colour(h, s, v) -> tuple[int, int, int]:
@@ -817,18 +840,21 @@ class CameraModel:
         x = np.arange(256, dtype=np.float32) / 255.0
         luts = []
         for g in self.wb_gains:
-            y = np.clip(x * g * self.exposure, 0, None)
-            y = 1 - np.exp(-1.6 * y) if self.exposure > 1.2 else np.clip(y, 0, 1)  # soft shoulder when pushed
+            y = x * g * self.exposure
+            knee = 0.75  # highlights roll off instead of clipping hard when the exposure is pushed
+            y = np.where(y < knee, y, knee + (1 - knee) * (1 - np.exp(-(y - knee) / (1 - knee))))
             y = np.clip(y, 0, 1) ** gamma
             luts.append(np.round(y * 255).astype(np.uint8))
         self.lut = np.stack(luts, axis=1).reshape(256, 1, 3)
         self.noise_sigma = float(sigma * noise_scale * rng.uniform(0.6, 1.4))
         # noise fields stored as (positive, negative) parts for saturating cv2.add / cv2.subtract
         self._noise = []
-        for _ in range(max(1, n_noise_fields)):
-            n = rng.normal(0, self.noise_sigma, (self.height, self.width, 1)).astype(np.float32)
-            n = n + rng.normal(0, self.noise_sigma * 0.35, (self.height, self.width, 3)).astype(np.float32)
-            n = np.round(n)
+        for _ in range(n_noise_fields if self.noise_sigma > 0 else 0):
+            n = rng.standard_normal((self.height, self.width, 1), dtype=np.float32) * self.noise_sigma
+            n = n + rng.standard_normal((self.height, self.width, 3), dtype=np.float32) * (
+                self.noise_sigma * 0.35
+            )
+            n = np.rint(n)
             self._noise.append((np.clip(n, 0, 255).astype(np.uint8), np.clip(-n, 0, 255).astype(np.uint8)))
         if glare is None:
             glare = glare_xy is not None or rng.random() < 0.1
@@ -852,7 +878,7 @@ class CameraModel:
         out = cv2.LUT(img, self.lut)
         if self.glare is not None:
             cv2.add(out, self.glare, dst=out)
-        if self.noise_sigma > 0:
+        if self._noise:
             pos, neg = self._noise[frame_index % len(self._noise)]
             cv2.add(out, pos, dst=out)
             cv2.subtract(out, neg, dst=out)
@@ -874,14 +900,19 @@ def apply_camera(
     optical blur and JPEG artefacts. ``jpeg_quality=-1`` draws a quality (35-95) or none by chance;
     ``None`` disables it. Returns a new image."""
     h, w = img.shape[:2]
-    cam = CameraModel(
-        rng, lighting, w, h, glare=glare, glare_xy=glare_xy, noise_scale=noise_scale, n_noise_fields=1
-    )
+    # a still needs one noise draw, so skip CameraModel's precomputed fields and add the noise directly
+    cam = CameraModel(rng, lighting, w, h, glare=glare, glare_xy=glare_xy, noise_scale=0.0, n_noise_fields=0)
+    sigma = _CAMERA[lighting][0] * noise_scale * rng.uniform(0.6, 1.4)
     if blur_sigma is None:
         blur_sigma = rng.uniform(0, 0.9) if rng.random() < 0.5 else 0.0
     if blur_sigma > 0.05:
         img = cv2.GaussianBlur(img, (0, 0), blur_sigma)
     out = cam.apply(img)
+    if sigma > 0:
+        luma = rng.standard_normal((h, w, 1), dtype=np.float32) * sigma
+        chroma = rng.standard_normal((max(1, h // 2), max(1, w // 2), 3), dtype=np.float32) * (sigma * 0.5)
+        noisy = out.astype(np.float32) + luma + cv2.resize(chroma, (w, h), interpolation=cv2.INTER_LINEAR)
+        out = np.clip(noisy, 0, 255).astype(np.uint8)
     if jpeg_quality == -1:
         jpeg_quality = int(rng.integers(35, 96)) if rng.random() < 0.6 else None
     if jpeg_quality:
