@@ -175,15 +175,59 @@ def test_wav_and_flac_round_trip(tmp_path, ext, rate):
     assert np.abs(back - samples).max() <= 2.0 / 32767  # PCM16 quantisation only
 
 
-def test_read_audio_mixes_stereo_down_and_resamples(tmp_path, tone_wav):
-    t = np.arange(16000) / 16000.0
-    stereo = np.stack([0.5 * np.sin(2 * np.pi * 300 * t), np.zeros_like(t)], axis=1)
-    path = write_audio(tmp_path / "mix.flac", stereo, 16000)  # written mono by design
-    assert probe(path).audio_channels == 1
-    tone = read_audio(tone_wav, sample_rate=16000)
-    assert len(tone) == 16000  # 1 s at 22.05 kHz
-    spectrum = np.abs(np.fft.rfft(tone))
-    assert np.argmax(spectrum) * 16000 / len(tone) == pytest.approx(440, abs=3)
+def _write_stereo_wav(path, left, right, rate):
+    import av
+
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream("pcm_s16le", rate=rate, layout="stereo")
+        pcm = np.round(np.stack([left, right]).T * 32767).astype(np.int16).reshape(1, -1)
+        frame = av.AudioFrame.from_ndarray(pcm, format="s16", layout="stereo")
+        frame.sample_rate = rate
+        for packet in stream.encode(frame):
+            container.mux(packet)
+        for packet in stream.encode(None):
+            container.mux(packet)
+
+
+def test_read_audio_averages_channels_and_resamples(tmp_path, tone_wav):
+    t = np.arange(22050) / 22050.0
+    tone = 0.9 * np.sin(2 * np.pi * 440 * t)
+    _write_stereo_wav(tmp_path / "same.wav", tone, tone, 22050)
+    _write_stereo_wav(tmp_path / "left.wav", tone, np.zeros_like(t), 22050)
+    assert probe(tmp_path / "same.wav").audio_channels == 2
+    same = read_audio(tmp_path / "same.wav", sample_rate=16000)
+    left = read_audio(tmp_path / "left.wav", sample_rate=16000)
+    assert len(same) == 16000  # 1 s at 22.05 kHz -> 16 kHz
+    # A centred recording keeps its level (no +3 dB, no clipping); one silent channel halves it.
+    assert np.abs(same[1000:15000]).max() == pytest.approx(0.9, abs=0.01)
+    assert np.abs(left[1000:15000]).max() == pytest.approx(0.45, abs=0.01)
+    spectrum = np.abs(np.fft.rfft(same))
+    assert np.argmax(spectrum) * 16000 / len(same) == pytest.approx(440, abs=2)
+    mixed = write_audio(tmp_path / "mix.flac", np.stack([tone, np.zeros_like(t)], axis=1), 22050)
+    assert probe(mixed).audio_channels == 1  # written mono by design
+    np.testing.assert_allclose(read_audio(mixed, 22050), tone / 2, atol=1e-3)
+
+
+@pytest.mark.parametrize("ext", ["mkv", "ts", "mov"])
+def test_other_containers_decode_on_one_clock(flip_video, tmp_path, ext):
+    """Remuxed into containers with other time bases and start times, audio and video still agree."""
+    import av
+
+    path, flip_s = flip_video
+    out = tmp_path / f"flip.{ext}"
+    with av.open(str(path)) as src, av.open(str(out), "w") as dst:
+        streams = {s.index: dst.add_stream_from_template(s) for s in src.streams}
+        for packet in src.demux():
+            if packet.dts is None:
+                continue
+            packet.stream = streams[packet.stream.index]
+            dst.mux(packet)
+    frames = list(iter_frames(out))
+    assert len(frames) == 60 and probe(out).fps == pytest.approx(FPS)
+    assert 0.0 <= frames[0].time_s < 1.0 / FPS  # relative to the container start, even for MPEG-TS
+    flip = next(f.time_s for f in frames if f.image[100:].mean() > 115)
+    audio = read_audio(out, 16000)
+    assert abs(np.flatnonzero(np.abs(audio) > 0.3)[0] / 16000 - flip) < 1.0 / FPS
 
 
 def test_missing_file(tmp_path):

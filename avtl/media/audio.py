@@ -24,7 +24,10 @@ class _MonoResampler:
         self.sample_rate = int(sample_rate)
         if self.sample_rate <= 0:
             raise ValueError(f"sample_rate must be positive, got {sample_rate}")
-        self._resampler = av.AudioResampler(format="flt", layout="mono", rate=self.sample_rate)
+        # Resample with the input's channel layout and average the channels ourselves: ffmpeg's stereo->mono
+        # matrix adds both channels at -3 dB, which lifts a centred (identical L/R) recording by 3 dB and
+        # clips it.
+        self._resampler = av.AudioResampler(format="fltp", layout=None, rate=self.sample_rate)
         self._time_base = time_base
         self._origin = origin_s
         self.anchor_s: float | None = None
@@ -35,7 +38,7 @@ class _MonoResampler:
         return (self.anchor_s or 0.0) + self.produced / self.sample_rate
 
     def _collect(self, frames) -> tuple[float, np.ndarray] | None:
-        blocks = [f.to_ndarray().reshape(-1) for f in frames]
+        blocks = [f.to_ndarray().mean(axis=0, dtype=np.float32) for f in frames]
         if not blocks:
             return None
         samples = np.concatenate(blocks).astype(np.float32, copy=False)
