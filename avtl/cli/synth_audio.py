@@ -1,5 +1,102 @@
-"""Placeholder until its owner lands the command; replaced, not extended."""
+"""``avtl synth audio``: the handheld crossing-audio training set (the paper's red.wav / green.wav layout)."""
+
+from __future__ import annotations
+
+import time
+
+from avtl.cli.common import add_out, add_seed, progress
 
 
 def register(subparsers) -> None:
-    pass
+    p = subparsers.add_parser(
+        "audio",
+        help="generate handheld crossing audio: red.wav + green.wav or red/ + green/ clips",
+        description=(
+            "Generate synthetic handheld recordings of accessible pedestrian signals at several "
+            "crossings and street scenes: DON'T WALK locator pips, the WALK alert and ticks (300-600 ms "
+            "after the light turns green), clearance; in traffic, voices, horns and wind. Writes red.wav "
+            "and green.wav of --seconds each (or class folders of clips), segments.csv (where each "
+            "stretch came from) and handheld.json."
+        ),
+    )
+    add_out(p, help="output folder")
+    p.add_argument("--seconds", type=float, default=600.0, help="seconds of audio per class (default 600)")
+    add_seed(p)
+    p.add_argument(
+        "--profile",
+        choices=("au", "us"),
+        default="au",
+        help="signal sounds: Australian or US (MUTCD) (default au)",
+    )
+    p.add_argument(
+        "--layout",
+        choices=("two-file", "folders"),
+        default="two-file",
+        help="two-file: red.wav + green.wav (the paper's); folders: red/*.wav + green/*.wav "
+        "(default two-file)",
+    )
+    p.add_argument("--sample-rate", type=int, default=16000, help="sample rate in Hz (default 16000)")
+    p.add_argument(
+        "--clip-seconds",
+        type=float,
+        default=10.0,
+        help="longest clip in the folders layout, seconds (default 10)",
+    )
+    p.add_argument(
+        "--crossings", type=int, default=5, help="number of crossings (APS devices) recorded (default 5)"
+    )
+    p.add_argument(
+        "--snr",
+        type=float,
+        nargs=2,
+        metavar=("LO", "HI"),
+        default=None,
+        help="draw each session's WALK-tick SNR (dB) uniformly from LO..HI instead of the level model",
+    )
+    p.add_argument("--preview", action="store_true", help="also write OUT/preview.png (spectrograms)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from avtl.synth.audio import generate_handheld, make_preview, read_wav
+
+    started = time.perf_counter()
+    with progress(total=round(2 * args.seconds), unit="s", desc="synth audio") as bar:
+        result = generate_handheld(
+            args.out,
+            args.seconds,
+            args.seed,
+            profile=args.profile,
+            sample_rate=args.sample_rate,
+            layout=args.layout,
+            clip_s=args.clip_seconds,
+            n_crossings=args.crossings,
+            snr_db_range=tuple(args.snr) if args.snr else None,
+            on_progress=lambda s: bar.update(min(bar.total - bar.n, round(s))),
+        )
+    elapsed = time.perf_counter() - started
+    n_red = sum(1 for s in result.segments if s.label == "red")
+    n_green = len(result.segments) - n_red
+    snrs = np.array([s.snr_db for s in result.segments])
+    print(
+        f"wrote {len(result.files)} file(s) to {result.out_dir}: {args.seconds:g} s red ({n_red} pieces) + "
+        f"{args.seconds:g} s green ({n_green} pieces), {args.crossings} crossings, profile {args.profile}, "
+        f"WALK-tick SNR {snrs.min():.1f}..{snrs.max():.1f} dB (median {np.median(snrs):.1f}), "
+        f"{elapsed:.1f} s ({2 * args.seconds / max(elapsed, 1e-9):.0f}x real time)"
+    )
+    if args.preview:
+        sr = args.sample_rate
+        if args.layout == "two-file":
+            red, green = (read_wav(result.out_dir / f"{c}.wav", sr) for c in ("red", "green"))
+        else:
+            red, green = (
+                np.concatenate(
+                    [read_wav(result.out_dir / s.file, sr) for s in result.segments if s.label == c][:2]
+                )
+                for c in ("red", "green")
+            )
+        path = make_preview(result.out_dir / "preview.png", args.profile, args.seed, sr, red, green)
+        print(f"preview: {path}")
+    return 0
