@@ -7,7 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from avtl.cli.common import add_seed
+from avtl.cli.common import add_seed, progress
 
 
 def register(subparsers) -> None:
@@ -40,6 +40,12 @@ def register(subparsers) -> None:
         type=float,
         default=1.0,
         help="part of the train split to use: a ratio (0-1] or, when > 1, a number of images (the first N)",
+    )
+    p.add_argument(
+        "--scale-matched",
+        action="store_true",
+        help="train on windows of the images reduced to the run-time scale of --export-size (so small "
+        "housings keep the size the exported detector sees while training at --imgsz); see docs/vision.md",
     )
     p.add_argument("--no-val", action="store_true", help="validate only after the last epoch (faster)")
     p.add_argument(
@@ -90,9 +96,10 @@ def run(args) -> int:
         opset=args.opset,
         close_mosaic=args.close_mosaic,
         cache="ram" if args.cache else False,
+        scale_matched=args.scale_matched,
     )
     command = "avtl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    result = train_detector(cfg, command=command)
+    result = train_detector(cfg, command=command, progress=progress)
     print(f"ONNX:      {result.onnx}")
     print(f"manifest:  {result.manifest}")
     print(f"weights:   {result.weights}")

@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from avtl.models.manifest import Manifest, write_manifest
@@ -62,6 +63,7 @@ class DetectorTrainConfig:
     simplify: bool = True
     cache: bool | str = False
     mosaic: float = 1.0
+    scale_matched: bool = False
     close_mosaic: int = 5
     extra: dict = field(default_factory=dict)
 
@@ -111,6 +113,93 @@ def single_class_yaml(data_yaml: Path, out_path: Path) -> Path:
     return out_path
 
 
+def _window_for(box, w: int, h: int, win_w: int, win_h: int, rng) -> tuple[int, int]:
+    """Top-left corner of a ``win_w x win_h`` window containing ``box`` (centred on it if it cannot)."""
+    x1, y1, x2, y2 = box
+    out = []
+    for lo_edge, hi_edge, size, full in ((x1, x2, win_w, w), (y1, y2, win_h, h)):
+        lo = max(0.0, hi_edge - size)
+        hi = min(lo_edge, full - size)
+        if hi < lo:
+            start = (lo_edge + hi_edge) / 2 - size / 2
+        else:
+            start = rng.uniform(lo, hi)
+        out.append(int(np.clip(round(start), 0, full - size)))
+    return out[0], out[1]
+
+
+def scale_matched_dataset(
+    data_yaml: Path,
+    out_root: Path,
+    export_hw: tuple[int, int],
+    imgsz: int,
+    seed: int = 0,
+    fraction: float | int = 1.0,
+    negatives: float = 0.1,
+    min_kept: float = 0.5,
+    progress=None,
+) -> Path:
+    """Crops of the dataset at the pixel scale the exported detector sees, ``imgsz`` on the long side.
+
+    At run time a whole frame is letterboxed into ``export_hw`` (1080p into 384x640: scale 1/3), so a 40 px
+    housing is 13 px to the network. Training the whole frame at ``imgsz`` 320 would shrink it to 7 px; a
+    window of ``imgsz / scale`` pixels (960x540 of a 1080p frame) around a housing, reduced by the run-time
+    scale, keeps the run-time pixel scale at the cost of training at 320. One window per image, around a
+    random object (a random window for a ``negatives`` share); boxes under ``min_kept`` inside are dropped.
+    Splits ``val`` / ``test`` are cropped the same way (one window each) for the per-epoch validation.
+    """
+    import cv2
+
+    from avtl.datasets.yolo import read_yolo_dataset, write_data_yaml, write_yolo_sample
+
+    rng = np.random.default_rng(seed)
+    names = read_class_names(data_yaml)
+    splits = {}
+    for split in dataset_splits(data_yaml):
+        _, samples = read_yolo_dataset(data_yaml, split=split)
+        if split == "train" and fraction != 1.0:
+            count = int(fraction) if fraction > 1 else max(1, round(len(samples) * float(fraction)))
+            samples = samples[:count]
+        it = progress(samples, desc=f"scale-matched {split}", unit="img") if progress else samples
+        for sample in it:
+            img = cv2.imread(str(sample.image_path), cv2.IMREAD_COLOR)
+            if img is None:
+                raise ValueError(f"cannot read image {sample.image_path}")
+            h, w = img.shape[:2]
+            scale = min(export_hw[0] / h, export_hw[1] / w)
+            win_long = min(max(h, w), round(imgsz / scale))
+            win_w, win_h = (
+                (win_long, round(win_long * h / w)) if w >= h else (round(win_long * w / h), win_long)
+            )
+            win_w, win_h = min(win_w, w), min(win_h, h)
+            boxes = np.asarray(sample.boxes_xyxy, np.float64).reshape(-1, 4)
+            if len(boxes) and rng.random() >= negatives:
+                x0, y0 = _window_for(boxes[rng.integers(len(boxes))], w, h, win_w, win_h, rng)
+            else:
+                x0, y0 = int(rng.integers(0, w - win_w + 1)), int(rng.integers(0, h - win_h + 1))
+            crop = img[y0 : y0 + win_h, x0 : x0 + win_w]
+            out_w, out_h = max(1, round(win_w * scale)), max(1, round(win_h * scale))
+            crop = cv2.resize(crop, (out_w, out_h), interpolation=cv2.INTER_AREA)
+            kept_boxes, kept_ids = [], []
+            for b, c in zip(boxes, sample.class_ids, strict=True):
+                cb = np.clip(b - [x0, y0, x0, y0], 0, [win_w, win_h, win_w, win_h])
+                area = max(0.0, b[2] - b[0]) * max(0.0, b[3] - b[1])
+                inside = max(0.0, cb[2] - cb[0]) * max(0.0, cb[3] - cb[1])
+                if area > 0 and inside / area >= min_kept:
+                    kept_boxes.append(cb * scale)
+                    kept_ids.append(int(c))
+            write_yolo_sample(
+                out_root,
+                split,
+                Path(sample.image_path).stem,
+                crop,
+                np.asarray(kept_boxes, np.float32).reshape(-1, 4),
+                np.asarray(kept_ids, np.int64),
+            )
+        splits[split] = f"images/{split}"
+    return write_data_yaml(out_root, names, splits)
+
+
 def _box_metrics(results) -> dict:
     box = results.box
     return {
@@ -135,7 +224,9 @@ def _set_cpu_threads(threads: int | None) -> int:
     return n
 
 
-def train_detector(cfg: DetectorTrainConfig, command: str | None = None) -> DetectorTrainResult:
+def train_detector(
+    cfg: DetectorTrainConfig, command: str | None = None, progress=None
+) -> DetectorTrainResult:
     """Train, validate, export to ONNX and write the manifest; returns where everything went."""
     if cfg.kind not in KINDS:
         raise ValueError(f"--classes must be one of {KINDS}, got {cfg.kind!r}")
@@ -156,9 +247,18 @@ def train_detector(cfg: DetectorTrainConfig, command: str | None = None) -> Dete
     out = Path(cfg.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     name = cfg.resolved_name()
-    train_data = data
+    export_hw = (cfg.export_height, cfg.export_width)
+    source = data
+    if cfg.scale_matched:
+        source = scale_matched_dataset(
+            data, out / "scale-matched", export_hw, cfg.imgsz, cfg.seed, cfg.fraction, progress=progress
+        )
+    train_data, val_data = source, data
     if cfg.kind == "single" and len(names) > 1:
-        train_data = single_class_yaml(data, out / "data-single.yaml")
+        train_data = single_class_yaml(source, out / "data-train-single.yaml")
+        val_data = single_class_yaml(data, out / "data-single.yaml")
+    # Scale-matched models are validated as they run: whole frames letterboxed to the export size.
+    val_imgsz = max(export_hw) if cfg.scale_matched else cfg.imgsz
     model = YOLO(str(cfg.weights)) if cfg.weights else YOLO(cfg.model_yaml)
     t0 = time.time()
     train_args = dict(
@@ -175,7 +275,7 @@ def train_detector(cfg: DetectorTrainConfig, command: str | None = None) -> Dete
         exist_ok=True,
         single_cls=cfg.kind == "single",
         pretrained=bool(cfg.weights),
-        fraction=cfg.fraction,
+        fraction=1.0 if cfg.scale_matched else cfg.fraction,
         val=cfg.val_each_epoch,
         patience=cfg.patience,
         plots=True,
@@ -199,9 +299,9 @@ def train_detector(cfg: DetectorTrainConfig, command: str | None = None) -> Dete
         if split == "train":
             continue
         r = trained.val(
-            data=str(train_data),
+            data=str(val_data),
             split=split,
-            imgsz=cfg.imgsz,
+            imgsz=val_imgsz,
             batch=cfg.batch,
             device=cfg.device,
             single_cls=cfg.kind == "single",
@@ -248,7 +348,9 @@ def train_detector(cfg: DetectorTrainConfig, command: str | None = None) -> Dete
         },
         metrics={
             **metrics,
-            "metrics_note": f"Ultralytics val at imgsz {cfg.imgsz}, IoU 0.5 for mAP50; before ONNX export",
+            "metrics_note": (
+                f"Ultralytics val of the .pt on whole images at imgsz {val_imgsz} (rect), before ONNX export"
+            ),
         },
         training={
             "data": str(data),
@@ -260,6 +362,7 @@ def train_detector(cfg: DetectorTrainConfig, command: str | None = None) -> Dete
             "imgsz": cfg.imgsz,
             "batch": cfg.batch,
             "fraction": cfg.fraction,
+            "scale_matched_crops": cfg.scale_matched,
             "weights": str(cfg.weights) if cfg.weights else None,
             "model_yaml": cfg.model_yaml if not cfg.weights else None,
             "device": cfg.device,
