@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from avtl.core.types import Condition, GroundTruthBox, Interval, LightState
 from avtl.datasets._common import DatasetFormatError
@@ -202,3 +204,35 @@ def test_find_labelled_videos(tmp_path):
     assert found[0].boxes is None and found[1].boxes is not None
     assert found[1].read_labels() == INTERVALS and len(found[1].read_boxes()) == 1
     assert [v.name for v in find_labelled_videos(tmp_path / "a.mp4")] == ["a"]
+
+
+_times = st.floats(min_value=0, max_value=1e5, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    starts=st.lists(_times, min_size=1, max_size=6),
+    lengths=st.lists(st.floats(min_value=1e-6, max_value=100, allow_nan=False), min_size=6, max_size=6),
+    states=st.lists(st.sampled_from(["red", "green", "none"]), min_size=6, max_size=6),
+    conditions=st.lists(st.sampled_from(["stationary", "occluded", "moving"]), min_size=6, max_size=6),
+)
+def test_labels_round_trip_any_floats(tmp_path_factory, starts, lengths, states, conditions):
+    intervals = [
+        Interval(s, s + d, LightState(st_), Condition(c))
+        for s, d, st_, c in zip(starts, lengths, states, conditions, strict=False)
+        if s + d > s
+    ]
+    path = write_labels(tmp_path_factory.mktemp("h") / "x.labels.csv", intervals)
+    assert read_labels(path) == intervals
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    coords=st.lists(st.floats(min_value=-50, max_value=4000, allow_nan=False), min_size=8, max_size=8),
+    visible=st.floats(min_value=0, max_value=1),
+    lit=st.booleans(),
+)
+def test_boxes_round_trip_any_floats(tmp_path_factory, coords, visible, lit):
+    box = GroundTruthBox(7, 7 / 30, tuple(coords[:4]), visible, tuple(coords[4:]) if lit else None)
+    path = write_boxes(tmp_path_factory.mktemp("h") / "x.boxes.csv", [box])
+    assert read_boxes(path) == [box]
