@@ -169,6 +169,9 @@ def test_handheld_two_file_layout_durations_and_provenance(tmp_path):
     assert {r["crossing"] for r in rows} <= {"0", "1", "2"}
     assert (tmp_path / "handheld.json").exists()
     assert len(result.devices) == 3
+    from avtl.datasets.audio_layout import find_two_file_layout
+
+    assert set(find_two_file_layout(tmp_path)) == {"red", "green"}
     # The green stream holds WALK ticks; the red one does not.
     green = read_wav(tmp_path / "green.wav", SR)
     red = read_wav(tmp_path / "red.wav", SR)
@@ -192,6 +195,10 @@ def test_handheld_folders_layout_clips(tmp_path):
         lengths = [len(read_wav(f, SR)) / SR for f in files]
         assert max(lengths) <= 4.0 + 0.25
         assert sum(lengths) == pytest.approx(15.0, abs=1e-3)
+    from avtl.datasets.audio_layout import find_audio_sources
+
+    sources = find_audio_sources(tmp_path)
+    assert {c for _, c in sources} == {"red", "green"} and len(sources) >= 4
 
 
 def test_cli_writes_layout_and_preview(tmp_path):

@@ -357,15 +357,9 @@ def _fade(x: np.ndarray, n_fade: int) -> np.ndarray:
 
 
 def write_wav(path: Path, samples: np.ndarray, sample_rate: int) -> None:
-    """Write mono float samples as 16-bit PCM WAV (through avtl.media when it is available)."""
-    try:
-        from avtl.media import write_audio
-    except ImportError:
-        from scipy.io import wavfile
+    """Write mono float samples as 16-bit PCM WAV (or FLAC by extension) through :mod:`avtl.media`."""
+    from avtl.media import write_audio
 
-        pcm = np.round(np.clip(samples, -1.0, 1.0) * 32767).astype(np.int16)
-        wavfile.write(str(path), int(sample_rate), pcm)
-        return
     write_audio(path, samples, sample_rate)
 
 
@@ -604,17 +598,9 @@ _MARKER_BGR = {
 
 
 def read_wav(path: Path, sample_rate: int) -> np.ndarray:
-    """Read audio back as float32 mono (through avtl.media when it is available)."""
-    try:
-        from avtl.media import read_audio
-    except ImportError:
-        from scipy.io import wavfile
+    """Read audio back as float32 mono at ``sample_rate`` through :mod:`avtl.media`."""
+    from avtl.media import read_audio
 
-        sr, pcm = wavfile.read(str(path))
-        x = pcm.astype(np.float32) / 32768.0 if pcm.dtype == np.int16 else pcm.astype(np.float32)
-        if sr != sample_rate:
-            raise ValueError(f"{path}: sample rate {sr}, expected {sample_rate}") from None
-        return x
     return read_audio(path, sample_rate=sample_rate)
 
 
