@@ -319,7 +319,6 @@ def make_street(
                 wx, wy = rng.uniform(x, x + bw), rng.uniform(top, gy(far_d))
                 _rect(emi, wx, wy, wx + 2, wy + 2, (60, 120, 160))
         x += bw * rng.uniform(0.7, 1.1)
-    haze = np.array([210, 205, 200] if lighting == "day" else [90, 80, 80], np.float32)
 
     facade_bottom = gy(Db)
     px_m = f / Db
@@ -358,7 +357,7 @@ def make_street(
                 a1 = proj(xw + win_w_m, Db, z)
                 _rect(alb, a0[0], a0[1], a1[0], a1[1], glass + rng.uniform(-10, 20, 3))
                 if lighting != "day" and rng.random() < 0.3:
-                    _rect(emi, a0[0], a0[1], a1[0], a1[1], _jitter(rng, (30, 60, 85), 15))
+                    _rect(emi, a0[0], a0[1], a1[0], a1[1], _jitter(rng, (22, 45, 65), 12))
                 xw += win_w_m + win_gap_m
             z += floor_m
         # shopfront: glass, awning, sign board (green and red signs live here)
@@ -366,7 +365,7 @@ def make_street(
         s1 = proj(x_m + bw_m - 0.3, Db, 0.1)
         _rect(alb, s0[0], s0[1], s1[0], s1[1], (45, 40, 38))
         if lighting != "day" and rng.random() < 0.7:
-            _rect(emi, s0[0], s0[1], s1[0], s1[1], _jitter(rng, (22, 34, 45), 10))
+            _rect(emi, s0[0], s0[1], s1[0], s1[1], _jitter(rng, (12, 19, 26), 6))
         # mullions split the glass into panes
         for mx in np.arange(x_m + 0.3, x_m + bw_m - 0.3, rng.uniform(1.2, 2.5)):
             m0 = proj(mx, Db, 3.1)
@@ -387,7 +386,7 @@ def make_street(
                 col = _jitter(rng, (200, 200, 200), 40)
             _rect(alb, g0[0], g0[1], g1[0], g1[1], col)
             if lighting != "day" and rng.random() < 0.6:
-                _rect(emi, g0[0], g0[1], g1[0], g1[1], np.asarray(col, np.float32) * 0.45)
+                _rect(emi, g0[0], g0[1], g1[0], g1[1], np.asarray(col, np.float32) * 0.3)
             # lettering
             n_letters = int(rng.integers(3, 9))
             lh = (g1[1] - g0[1]) * 0.5
@@ -408,6 +407,10 @@ def make_street(
             a1 = proj(x_m + bw_m - 0.2, Db - 1.2, 2.6)
             _rect(alb, a0[0], a0[1], a1[0], a1[1], _jitter(rng, (60, 60, 60), 40))
         x_m += bw_m
+
+    # facade lights (windows, shopfronts, signs) are hidden by anything drawn in front of them from here on
+    alb_facade = alb.copy()
+    emi_back, emi = emi, np.zeros_like(emi)
 
     # --- far footpath and kerb
     kerb_y = gy(D)
@@ -513,10 +516,18 @@ def make_street(
             draw_pole(alb, u, vg - trunk_h * s, vg, 0.25 * s, _jitter(rng, (40, 55, 70), 10), highlight=False)
             crown_r = rng.uniform(1.5, 3.0) * s
             cy = vg - (trunk_h + crown_r / s * 0.6) * s
-            for _ in range(int(rng.integers(25, 60))):
-                ox, oy = rng.normal(0, crown_r * 0.5), rng.normal(0, crown_r * 0.4)
-                leaf = hsv_colour(rng.uniform(30, 75), rng.uniform(90, 220), rng.uniform(60, 150))
-                _disc(alb, u + ox, cy + oy, rng.uniform(0.2, 0.45) * crown_r, leaf)
+            base_hue, base_val = rng.uniform(35, 70), rng.uniform(70, 130)
+            # many small leaf clusters, darker underneath and inside, lit on top: reads as foliage
+            n_leaf = int(np.clip(crown_r * 2.5, 40, 260))
+            for _ in range(n_leaf):
+                ox, oy = rng.normal(0, crown_r * 0.5), rng.normal(0, crown_r * 0.38)
+                light = np.clip(0.75 - oy / crown_r * 0.5 + rng.normal(0, 0.15), 0.35, 1.3)
+                leaf = hsv_colour(
+                    base_hue + rng.normal(0, 6),
+                    rng.uniform(110, 230),
+                    base_val * light * rng.uniform(0.8, 1.15),
+                )
+                _disc(alb, u + ox, cy + oy, rng.uniform(0.06, 0.2) * crown_r, leaf)
             distractors.append(("tree", (u - crown_r, cy - crown_r, u + crown_r, vg)))
         elif kind == "lamp":
             top = vg - 7.5 * s
@@ -606,21 +617,20 @@ def make_street(
         placed += 1
 
     # --- light it: reflectance x ambient + emissive (+ bloom), sky unlit by ambient
+    emi_back[np.any(alb != alb_facade, axis=2)] = 0
+    emi = cv2.add(emi, emi_back)
     sky_mask = np.all(alb == 0, axis=2)
-    lit = alb.astype(np.float32) * (ambient * np.asarray(amb_tint, np.float32) / 1.0)
-    if lighting == "day":
-        # aerial perspective: the distant skyline fades into the sky colour
-        pass
-    lit[sky_mask] = sky[sky_mask].astype(np.float32) * (1.0 if lighting != "night" else 1.0)
-    dist_mask = (np.arange(H)[:, None] < gy(far_d) + 1) & ~sky_mask
-    del dist_mask
+    # dirt, weathering and uneven light: a low-frequency multiplicative texture over all surfaces
+    grime = cv2.resize(rng.normal(0, 1, (max(2, H // 24), max(2, W // 24))).astype(np.float32), (W, H))
+    shade = ambient * (1.0 + 0.07 * grime)
+    lit = alb.astype(np.float32) * np.asarray(amb_tint, np.float32) * shade[..., None]
+    lit[sky_mask] = sky[sky_mask].astype(np.float32)
     e = emi.astype(np.float32) * 2.0
     small = cv2.resize(e, (max(1, W // 4), max(1, H // 4)), interpolation=cv2.INTER_AREA)
     bloom_gain = {"day": 0.25, "dusk": 0.6, "night": 1.1}[lighting]
     bloom = cv2.GaussianBlur(small, (0, 0), max(1.0, W / 400))
     bloom = cv2.resize(bloom, (W, H), interpolation=cv2.INTER_LINEAR)
     out = lit + e * (0.5 if lighting == "day" else 1.0) + bloom * bloom_gain
-    del haze
     sun = None
     if backlight:
         sx, sy = rng.uniform(0.15, 0.85) * W, rng.uniform(0.05, 0.45) * horizon
