@@ -75,7 +75,10 @@ def _check_exists(path: str | os.PathLike) -> Path:
         raise MediaNotFoundError(p, "not a regular file")
     if p.stat().st_size == 0:
         raise NotMediaError(p, "file is empty")
-    damage = _structural_damage(p)
+    try:
+        damage = _structural_damage(p)
+    except OSError as exc:  # permission denied and the like
+        raise MediaError(p, f"cannot read: {exc.strerror or exc}") from None
     if damage is not None:
         raise TruncatedMediaError(p, f"truncated or damaged: {damage}")
     return p
@@ -91,6 +94,8 @@ def open_input(path: str | os.PathLike, require: str | None = None) -> av.contai
         container = av.open(str(p), mode="r")
     except av.error.FFmpegError as exc:
         reason = getattr(exc, "strerror", None) or str(exc)
+        if isinstance(exc, OSError) and not isinstance(exc, av.error.InvalidDataError):
+            raise MediaError(p, f"cannot open: {reason}") from None
         if looks_like_media(p):
             raise TruncatedMediaError(p, f"damaged or truncated media ({reason})") from None
         raise NotMediaError(p, "not an audio or video file ffmpeg can read") from None

@@ -71,8 +71,9 @@ class VideoWriter:
     plays at ``n / sample_rate`` s), so the tracks stay in sync however the caller interleaves the two writes.
 
     ``preset`` and ``crf`` are libx264's (``ultrafast`` ... ``veryslow``; lower crf = better quality).
-    The default ``ultrafast`` is the one preset that encodes 1080p30 well faster than real time on two cores
-    (about 3x measured; ``veryfast`` fell below real time) at the cost of larger files (~0.3 MB/s, crf 23).
+    The default ``ultrafast`` costs about 17 ms of CPU per 1080p frame against 42 ms for ``veryfast``
+    (measured), so it stays well faster than real time on two cores even while frames are being rendered
+    beside it; the price is larger files (~0.34 MB/s at 1080p30, crf 23, against ~0.06 MB/s).
     ``threads=0`` lets the encoder use every core. Use as a context manager or call :meth:`close`.
     """
 
