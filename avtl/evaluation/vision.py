@@ -576,10 +576,13 @@ def plot_hue_histograms(
                     color=colours.get(c, "k"),
                 )
     if reference is not None:
+        first = True
         for c, ranges in reference.classes.items():
             for r in ranges:
                 for x in (r.lo, r.hi):
-                    ax.axvline(x, color=colours.get(c, "grey"), ls="--", lw=0.7, alpha=0.7)
+                    label = f"{reference.name} ranges" if first else None
+                    ax.axvline(x, color=colours.get(c, "grey"), ls="--", lw=0.7, alpha=0.7, label=label)
+                    first = False
     ax.set_xlim(0, 180)
     ax.set_xlabel("Hue (OpenCV scale, 0-180)")
     ax.set_ylabel("Mean share of box pixels (%)")

@@ -1,0 +1,143 @@
+"""Vision evaluation maths (box matching, AP, tallies), the detector's pre/post-processing, and the CLI."""
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+from vision_fixtures import GREEN_HUE, RED_HUE, housing_crop
+
+from avtl.core.types import Detections, LightState
+from avtl.evaluation.vision import BoxMatcher, StateTally, average_precision, box_iou
+from avtl.models.detector import decode_yolov8, letterbox, nms
+
+
+def dets(boxes, scores, cls=None, names=("ptl",)):
+    boxes = np.asarray(boxes, np.float32).reshape(-1, 4)
+    cls = np.zeros(len(boxes), np.int64) if cls is None else np.asarray(cls)
+    return Detections(boxes, np.asarray(scores, np.float32), cls, names)
+
+
+def test_box_iou():
+    a = np.array([[0, 0, 10, 10]])
+    b = np.array([[0, 0, 10, 10], [5, 0, 15, 10], [20, 20, 30, 30]])
+    assert box_iou(a, b)[0].tolist() == pytest.approx([1.0, 50 / 150, 0.0])
+    assert box_iou(a, np.zeros((0, 4))).shape == (1, 0)
+
+
+def test_average_precision_of_known_curves():
+    assert average_precision(np.array([0.5, 1.0]), np.array([1.0, 1.0])) == pytest.approx(1.0)
+    # One TP then one FP then one TP out of 2 GT: AP = 0.5 * 1 + 0.5 * 2/3.
+    assert average_precision(np.array([0.5, 0.5, 1.0]), np.array([1.0, 0.5, 2 / 3])) == pytest.approx(
+        0.5 + 0.5 * 2 / 3
+    )
+
+
+def test_box_matcher_counts_tp_fp_fn_and_ap():
+    m = BoxMatcher(("ptl",), iou=0.5, operating_conf=0.5)
+    gt = np.array([[0, 0, 10, 20], [50, 50, 60, 70]])
+    # Image 1: one good box, one duplicate (FP), one low-confidence miss.
+    m.add(dets([[0, 0, 10, 19], [1, 0, 10, 20], [100, 100, 110, 120]], [0.9, 0.8, 0.1]), gt, ["ptl", "ptl"])
+    # Image 2: nothing found for one GT box.
+    m.add(dets([], []), gt[:1], ["ptl"])
+    s = m.summary()
+    c = s["per_class"]["ptl"]
+    assert (c["n_gt"], c["tp"], c["fp"], c["fn"]) == (3, 1, 1, 2)
+    assert s["precision"] == pytest.approx(0.5)
+    assert s["recall"] == pytest.approx(1 / 3)
+    assert s["mAP50"] == pytest.approx(1 / 3)
+    assert s["n_images"] == 2
+
+
+def test_box_matcher_is_class_aware():
+    m = BoxMatcher(("red", "green"), operating_conf=0.25)
+    gt = np.array([[0, 0, 10, 20]])
+    m.add(dets([[0, 0, 10, 20]], [0.9], [1], ("red", "green")), gt, ["red"])
+    pc = m.per_class()
+    assert pc["red"]["tp"] == 0 and pc["red"]["fn"] == 1
+    assert pc["green"]["fp"] == 1
+    assert m.summary()["mAP50"] == 0.0  # only red has ground truth
+
+
+def test_state_tally_counts_unavailable_as_wrong():
+    t = StateTally()
+    t.add(LightState.RED, LightState.RED)
+    t.add(LightState.RED, LightState.UNAVAILABLE)
+    t.add(LightState.GREEN, LightState.GREEN)
+    t.add(LightState.GREEN, LightState.RED)
+    s = t.summary()
+    assert s["red"]["accuracy"] == 0.5 and s["red"]["unavailable"] == 1
+    assert s["green"]["accuracy"] == 0.5
+    assert s["overall"] == {"n": 4, "correct": 2, "unavailable": 1, "accuracy": 0.5}
+
+
+def test_letterbox_maps_back():
+    img = np.zeros((1080, 1920, 3), np.uint8)
+    out, scale, (px, py) = letterbox(img, 384, 640)
+    assert out.shape == (384, 640, 3)
+    assert scale == pytest.approx(1 / 3)
+    assert (px, py) == (0.0, 12.0)
+    assert out[0, 0].tolist() == [114, 114, 114] and out[200, 320].tolist() == [0, 0, 0]
+
+
+def test_decode_and_class_aware_nms():
+    # Four anchors, two classes: two overlapping red boxes, one green box on top of them, one weak one.
+    cx = [100, 102, 101, 300]
+    cy = [100, 100, 100, 300]
+    w = [40, 40, 40, 20]
+    h = [80, 80, 80, 40]
+    red = [0.9, 0.8, 0.1, 0.01]
+    green = [0.05, 0.1, 0.7, 0.02]
+    out = np.array([[cx, cy, w, h, red, green]], np.float32)
+    xyxy, score, cls = decode_yolov8(out, conf=0.25, iou=0.45)
+    assert cls.tolist() == [0, 1] and score.tolist() == pytest.approx([0.9, 0.7])
+    assert xyxy[0].tolist() == pytest.approx([80, 60, 120, 140])
+    xyxy, score, cls = decode_yolov8(out, conf=0.25, iou=0.45, agnostic=True)
+    assert cls.tolist() == [0]
+    xyxy, score, cls = decode_yolov8(out, conf=0.25, iou=0.45, class_filter=np.array([1]))
+    assert cls.tolist() == [1]
+    assert len(decode_yolov8(out, conf=0.95, iou=0.45)[1]) == 0
+    assert nms(np.array([[0, 0, 10, 10], [0, 0, 10, 10.0]]), np.array([0.5, 0.6]), 0.5).tolist() == [1]
+
+
+def _write_crops(root, n=12, seed=0):
+    rng = np.random.default_rng(seed)
+    for cls, hue in (("red", RED_HUE), ("green", GREEN_HUE)):
+        (root / cls).mkdir(parents=True, exist_ok=True)
+        for i in range(n):
+            cv2.imwrite(str(root / cls / f"{i:03d}.png"), housing_crop(hue, rng, size=(48, 24)))
+
+
+def avtl(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "avtl", *map(str, args)], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_cli_hue_histogram_and_classify_crops(tmp_path):
+    crops = tmp_path / "crops"
+    _write_crops(crops)
+    png, cfg = tmp_path / "hue.png", tmp_path / "ranges.yaml"
+    r = avtl("vision", "hue-histogram", crops, "--out", png, "--write-config", cfg)
+    assert r.returncode == 0, r.stderr
+    assert png.stat().st_size > 10_000
+    from avtl.models.colour_profile import load_profile
+
+    prof = load_profile(cfg)
+    assert prof.classes["red"][0].hue_lookup()[RED_HUE]
+    assert prof.classes["green"][0].hue_lookup()[GREEN_HUE]
+    r = avtl("vision", "classify-crops", crops, "--ranges", cfg, "--json")
+    assert r.returncode == 0, r.stderr
+    acc = json.loads(r.stdout)["accuracy"]
+    assert acc["overall"]["n"] == 24 and acc["overall"]["accuracy"] == 1.0
+    r = avtl("vision", "classify-crops", crops)
+    assert r.returncode == 0 and "| overall | 24 | 24 |" in r.stdout
+
+
+def test_cli_reports_bad_inputs_in_one_line(tmp_path):
+    r = avtl("vision", "classify-crops", tmp_path / "nowhere")
+    assert r.returncode == 1 and r.stderr.startswith("avtl: error:") and "Traceback" not in r.stderr
+    r = avtl("vision", "evaluate", tmp_path, "--single", tmp_path / "missing.onnx")
+    assert r.returncode == 1 and "Traceback" not in r.stderr
