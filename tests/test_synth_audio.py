@@ -211,3 +211,11 @@ def test_cli_writes_layout_and_preview(tmp_path):
     assert (out / "red.wav").exists() and (out / "green.wav").exists()
     img = cv2.imread(str(out / "preview.png"))
     assert img is not None and img.shape[0] > 200 and img.shape[1] > 600
+
+
+@pytest.mark.parametrize("sample_rate", [8000, 22050, 44100, 48000])
+@pytest.mark.parametrize("duration_s", [0.05, 1.5])
+def test_any_sample_rate_and_short_durations(sample_rate, duration_s):
+    x = crossing_track(make_cycle(duration_s + 5, 1), duration_s, sample_rate, 1, condition="moving")
+    assert len(x) == round(duration_s * sample_rate)
+    assert np.all(np.isfinite(x)) and np.abs(x).max() <= 1.0

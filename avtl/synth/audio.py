@@ -89,7 +89,7 @@ class CrossingAudio:
 
 def _ambient_tracker(ambient: np.ndarray, sample_rate: float, window_s: float = 3.0):
     """The ambient level (dB) a device measures at time t: block RMS smoothed over ``window_s``."""
-    block = max(1, int(0.25 * sample_rate))
+    block = max(1, min(len(ambient), int(0.25 * sample_rate)))
     nb = max(1, len(ambient) // block)
     power = np.mean(ambient[: nb * block].reshape(nb, block).astype(np.float64) ** 2, axis=1)
     k = max(1, int(round(window_s / 0.25)))
