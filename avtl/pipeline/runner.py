@@ -1,0 +1,130 @@
+"""Building a pipeline from model names and running it over a media file.
+
+Everything here is run-time only (ONNX Runtime, PyAV): no torch, no scikit-learn unpickling.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from avtl.core.decision import Decision
+from avtl.models.registry import DEFAULT_AUDIO, DEFAULT_DETECTOR, DEFAULT_FUSION
+from avtl.pipeline.stream import Pipeline, PipelineConfig
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Models:
+    """The run-time models, loaded once and shared by every pipeline built from them."""
+
+    detector: object | None
+    audio: object | None
+    fusion: object | None
+    hsv: object
+    names: dict
+
+    @classmethod
+    def load(
+        cls,
+        detector: str | None = DEFAULT_DETECTOR,
+        audio: str | None = DEFAULT_AUDIO,
+        fusion: str | None = DEFAULT_FUSION,
+        detector_conf: float = 0.25,
+        detector_backend: str = "onnxruntime",
+        hsv_profile: str | None = None,
+        threads: int | None = None,
+    ) -> Models:
+        """Load by shipped name or path; ``None`` (or ``"none"``) leaves a model out. ``detector="gt"``
+        means ground-truth boxes (resolved per video by :func:`make_pipeline`)."""
+        from avtl.core.hsv import HSVStateClassifier
+
+        det = aud = fus = None
+        if detector not in (None, "none", "gt"):
+            from avtl.models.detector import OnnxDetector
+
+            det = OnnxDetector.load(detector, conf=detector_conf, backend=detector_backend, threads=threads)
+        if audio not in (None, "none"):
+            from avtl.models.audio_classifier import AudioClassifier
+
+            aud = AudioClassifier.load(audio)
+        if fusion not in (None, "none"):
+            from avtl.pipeline.models import FusionClassifier
+
+            fus = FusionClassifier.load(fusion)
+        hsv = HSVStateClassifier()
+        if hsv_profile:
+            hsv = HSVStateClassifier(_load_profile(hsv_profile))
+        names = {"detector": detector, "audio": audio, "fusion": fusion, "hsv_profile": hsv_profile}
+        return cls(det, aud, fus, hsv, names)
+
+
+def _load_profile(path: str):
+    import json
+
+    from avtl.core.hsv import ColourProfile
+
+    text = Path(path).read_text()
+    if path.endswith((".yaml", ".yml")):
+        import yaml
+
+        return ColourProfile.from_dict(yaml.safe_load(text))
+    return ColourProfile.from_dict(json.loads(text))
+
+
+def make_pipeline(
+    models: Models,
+    config: PipelineConfig | None = None,
+    fps: float | None = None,
+    has_video: bool = True,
+    has_audio: bool = True,
+    boxes=None,
+) -> Pipeline:
+    """A fresh pipeline (own filters and buffers) over shared models. ``boxes``: ground-truth boxes for
+    ``detector="gt"``."""
+    from avtl.pipeline.analyzers import DetectorVision, GroundTruthVision
+
+    vision = None
+    if models.detector is not None:
+        vision = DetectorVision(models.detector, models.hsv)
+    elif models.names.get("detector") == "gt":
+        if boxes is None:
+            raise ValueError("detector 'gt' needs ground-truth boxes (NAME.boxes.csv beside the video)")
+        vision = GroundTruthVision(boxes, models.hsv)
+    return Pipeline(
+        vision, models.audio, models.fusion, config, fps=fps, has_video=has_video, has_audio=has_audio
+    )
+
+
+def run_file(
+    path: str | Path,
+    models: Models,
+    config: PipelineConfig | None = None,
+    overlapped: bool = True,
+    workers: int = 1,
+    boxes=None,
+    on_decision: Callable[[Decision], None] | None = None,
+) -> list[Decision]:
+    """Stream a media file through a new pipeline; returns every decision in order."""
+    from avtl.media import iter_media, probe
+
+    info = probe(path)
+    pipeline = make_pipeline(
+        models,
+        config,
+        fps=info.fps if info.has_video else None,
+        has_video=info.has_video,
+        has_audio=info.has_audio,
+        boxes=boxes,
+    )
+    source = iter_media(path, sample_rate=pipeline.sample_rate)
+    stream = pipeline.run_overlapped(source, workers=workers) if overlapped else pipeline.run(source)
+    out = []
+    for decision in stream:
+        out.append(decision)
+        if on_decision is not None:
+            on_decision(decision)
+    return out
