@@ -1,5 +1,136 @@
-"""Placeholder until its owner lands the command; replaced, not extended."""
+"""``avtl synth video`` and ``avtl synth benchmark``: labelled robot videos of a crossing."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from avtl.cli.common import add_out, add_seed, progress
+
+_CONDITIONS = ("stationary", "occluded", "moving")
+_LIGHTINGS = ("day", "dusk", "night")
 
 
 def register(subparsers) -> None:
-    pass
+    p = subparsers.add_parser(
+        "video",
+        help="one labelled robot video (MP4 + labels + per-frame boxes)",
+        description=(
+            "Render a synthetic crossing filmed from a robot's height under one of the paper's conditions, "
+            "with the accessible signal's sound in sync. Writes NAME.mp4 (H.264 + AAC 48 kHz), "
+            "NAME.labels.csv (start_s,end_s,state,condition) and NAME.boxes.csv (per-frame housing box, "
+            "visible fraction, lit-figure box)."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--condition", choices=_CONDITIONS, default="stationary", help="test condition")
+    p.add_argument("--seconds", type=float, default=20.0, help="clip length")
+    add_seed(p)
+    add_out(p, help="output folder (writes <condition>_s<seed>.mp4 there) or a path ending in .mp4")
+    p.add_argument("--width", type=int, default=1920)
+    p.add_argument("--height", type=int, default=1080)
+    p.add_argument("--fps", type=int, default=30)
+    p.add_argument(
+        "--profile", choices=("au", "us"), default="au", help="accessible-signal sounds and housing"
+    )
+    p.add_argument("--lighting", choices=_LIGHTINGS, default=None, help="default: drawn from the seed")
+    p.add_argument(
+        "--housing-px",
+        type=float,
+        default=None,
+        help="housing height at the start, in px of a 1080-line frame (default: drawn from the seed)",
+    )
+    p.add_argument("--crf", type=int, default=23, help="libx264 quality (lower = better, bigger)")
+    p.add_argument(
+        "--preset", default="ultrafast", help="libx264 preset (slower presets fall below real time)"
+    )
+    p.add_argument("--preview", action="store_true", help="also write NAME.preview.png (contact sheet)")
+    p.set_defaults(func=_video)
+
+    b = subparsers.add_parser(
+        "benchmark",
+        help="the fixed evaluation suite: a few minutes of video per condition",
+        description=(
+            "Generate the fixed, deterministic benchmark suite that later evaluations run on: several "
+            "30-60 s clips per condition with different seeds, lighting, devices and housing sizes, "
+            "written as OUT/<condition>/*.mp4 (+ .labels.csv, .boxes.csv), OUT/index.json, OUT/index.csv."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    add_out(b, help="output folder")
+    add_seed(b)
+    b.add_argument("--minutes-per-condition", type=float, default=2.0, help="video minutes per condition")
+    b.add_argument("--width", type=int, default=1920)
+    b.add_argument("--height", type=int, default=1080)
+    b.add_argument("--fps", type=int, default=30)
+    b.add_argument("--preview", action="store_true", help="write a contact sheet beside each clip")
+    b.add_argument("--overwrite", action="store_true", help="regenerate clips that already exist")
+    b.set_defaults(func=_benchmark)
+
+
+def resolve_video_path(out: Path, condition: str, seed: int) -> Path:
+    """``--out`` is a folder (``<condition>_s<seed>.mp4`` inside it) or an ``.mp4`` path."""
+    if out.suffix.lower() == ".mp4":
+        return out
+    return out / f"{condition}_s{seed}.mp4"
+
+
+def _video(args) -> int:
+    from avtl.synth.video import generate_video
+
+    path = resolve_video_path(args.out, args.condition, args.seed)
+    n_frames = int(round(args.seconds * args.fps))
+    with progress(total=n_frames, desc=f"synth video {path.name}", unit="frame") as bar:
+        result = generate_video(
+            path,
+            args.condition,
+            args.seconds,
+            args.seed,
+            width=args.width,
+            height=args.height,
+            fps=args.fps,
+            profile=args.profile,
+            lighting=args.lighting,
+            housing_px=args.housing_px,
+            preview=args.preview,
+            crf=args.crf,
+            preset=args.preset,
+            on_frame=lambda i: bar.update(1),
+        )
+    print(result.summary())
+    print(f"video:  {result.video_path}")
+    print(f"labels: {result.labels_path}")
+    print(f"boxes:  {result.boxes_path}")
+    if result.preview_path:
+        print(f"preview: {result.preview_path}")
+    for iv in result.intervals:
+        print(f"  {iv.start_s:8.3f} - {iv.end_s:8.3f} s  {iv.state.value}")
+    return 0
+
+
+def _benchmark(args) -> int:
+    from avtl.synth.benchmark import generate_benchmark, suite_clips
+
+    clips = suite_clips(args.seed, args.minutes_per_condition)
+    total = sum(int(round(c.seconds * args.fps)) for c in clips)
+    with progress(total=total, desc="synth benchmark", unit="frame") as bar:
+        index = generate_benchmark(
+            args.out,
+            seed=args.seed,
+            minutes_per_condition=args.minutes_per_condition,
+            width=args.width,
+            height=args.height,
+            fps=args.fps,
+            preview=args.preview,
+            overwrite=args.overwrite,
+            on_frame=lambda: bar.update(1),
+        )
+    speed = index["total_seconds"] / max(index["wall_s"], 1e-9)
+    print(
+        f"benchmark: {len(index['clips'])} clips, {index['total_seconds']:.0f} s of video in {args.out} "
+        f"(made in {index['wall_s']:.0f} s, {speed:.2f}x real time)"
+    )
+    for cond, secs in index["seconds_per_condition"].items():
+        print(f"  {cond:<10} {secs:6.0f} s")
+    print(f"index: {Path(args.out) / 'index.json'}, {Path(args.out) / 'index.csv'}")
+    return 0
