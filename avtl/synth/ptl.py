@@ -274,12 +274,22 @@ def render_ptl(
     # a thin lighter rim catches the light along the edges
     edge = cv2.morphologyEx(body, cv2.MORPH_GRADIENT, np.ones((max(3, k + 1),) * 2, np.uint8))
     colour += (edge.astype(np.float32) / 255.0 * grey * 0.35)[..., None]
+    # seen a little from the side, one side wall of the housing shows as a darker strip
+    front_x0, front_w = x0, bw
+    if rng.random() < 0.5:
+        side_px = int(round(bw * rng.uniform(0.05, 0.16)))
+        if rng.random() < 0.5:
+            colour[y0:y1, x0 : x0 + side_px] *= 0.55
+            front_x0, front_w = x0 + side_px, bw - side_px
+        else:
+            colour[y0:y1, x1 - side_px : x1] *= 0.55
+            front_w = bw - side_px
 
     # --- two aspects: lens face, hood, figure
-    pad = int(round(0.09 * bw))
+    pad = int(round(0.09 * front_w))
     gap = int(round(0.04 * bh))
     face_h = (bh - 2 * pad - gap) // 2
-    face_w = bw - 2 * pad
+    face_w = front_w - 2 * pad
     n = min(face_w, face_h)
     lit_mask_full = np.zeros((H, W), np.float32)
     lit_box = None
@@ -289,7 +299,7 @@ def render_ptl(
     ]
     for i, (name, fig_kind, fig_hue, fig_sat) in enumerate(figures):
         fy0 = y0 + pad + i * (face_h + gap)
-        fx0 = x0 + pad
+        fx0 = front_x0 + pad
         lens_grey = grey * 0.35 + 4 * amb
         colour[fy0 : fy0 + face_h, fx0 : fx0 + face_w] = lens_grey
         # hood: a dark cap over the top of the lens and its sides, its underside faintly lit

@@ -450,14 +450,28 @@ def make_street(
     paint = np.array([225, 228, 230], np.float32) * rng.uniform(0.85, 1.0)
     d = D - 0.4
     near_d = cam_h * f / max(1.0, H - horizon) * 0.9
-    while d - stripe > near_d:
-        p0 = proj(xc - cw / 2, d, 0)
-        p1 = proj(xc + cw / 2, d, 0)
-        p2 = proj(xc + cw / 2, d - stripe, 0)
-        p3 = proj(xc - cw / 2, d - stripe, 0)
-        wear = paint * rng.uniform(0.8, 1.0)
-        _poly(alb, [p0, p1, p2, p3], wear)
-        d -= 2 * stripe
+    if rng.random() < 0.8:  # zebra stripes (ImVisible's Shanghai crossings)
+        while d - stripe > near_d:
+            p0 = proj(xc - cw / 2, d, 0)
+            p1 = proj(xc + cw / 2, d, 0)
+            p2 = proj(xc + cw / 2, d - stripe, 0)
+            p3 = proj(xc - cw / 2, d - stripe, 0)
+            wear = paint * rng.uniform(0.8, 1.0)
+            _poly(alb, [p0, p1, p2, p3], wear)
+            d -= 2 * stripe
+    else:  # two transverse lines, as at Australian signalised crossings
+        lw = rng.uniform(0.12, 0.2)
+        for edge in (xc - cw / 2, xc + cw / 2 - lw):
+            _poly(
+                alb,
+                [
+                    proj(edge, d, 0),
+                    proj(edge + lw, d, 0),
+                    proj(edge + lw, near_d * 0.5, 0),
+                    proj(edge, near_d * 0.5, 0),
+                ],
+                paint,
+            )
     near_pt = proj(xc, near_d * 0.5, 0)
     far_pt = proj(xc, D, 0)
     # ImVisible's midline is the visible part: clip the segment to the image
@@ -516,12 +530,21 @@ def make_street(
             draw_pole(alb, u, vg - trunk_h * s, vg, 0.25 * s, _jitter(rng, (40, 55, 70), 10), highlight=False)
             crown_r = rng.uniform(1.5, 3.0) * s
             cy = vg - (trunk_h + crown_r / s * 0.6) * s
-            base_hue, base_val = rng.uniform(35, 70), rng.uniform(70, 130)
+            base_hue, base_val = rng.uniform(35, 70), rng.uniform(80, 140)
+            # a shaded core of the crown first, so the leaf clusters over it never leave see-through holes
+            for _ in range(int(rng.integers(3, 6))):
+                ex, ey = rng.normal(0, crown_r * 0.25), rng.normal(0, crown_r * 0.2)
+                axes = (
+                    max(1, int(crown_r * rng.uniform(0.45, 0.7))),
+                    max(1, int(crown_r * rng.uniform(0.35, 0.55))),
+                )
+                core_col = hsv_colour(base_hue + rng.normal(0, 4), rng.uniform(120, 200), base_val * 0.5)
+                cv2.ellipse(alb, (int(u + ex), int(cy + ey)), axes, 0, 0, 360, core_col, -1, cv2.LINE_AA)
             # many small leaf clusters, darker underneath and inside, lit on top: reads as foliage
-            n_leaf = int(np.clip(crown_r * 2.5, 40, 260))
+            n_leaf = int(np.clip(crown_r * 3.0, 50, 400))
             for _ in range(n_leaf):
                 ox, oy = rng.normal(0, crown_r * 0.5), rng.normal(0, crown_r * 0.38)
-                light = np.clip(0.75 - oy / crown_r * 0.5 + rng.normal(0, 0.15), 0.35, 1.3)
+                light = np.clip(0.8 - oy / crown_r * 0.5 + rng.normal(0, 0.15), 0.45, 1.3)
                 leaf = hsv_colour(
                     base_hue + rng.normal(0, 6),
                     rng.uniform(110, 230),
@@ -561,27 +584,7 @@ def make_street(
             distractors.append(("red_sign", (u - r, cy - r, u + r, cy + r * 1.6)))
         elif kind == "vsignal":
             draw_pole(alb, u, vg - 3.6 * s, vg, 0.12 * s, pole_col)
-            hw, hh = 0.35 * s, 1.0 * s
-            top = vg - 3.5 * s
-            _rect(
-                alb, u - hw * 0.75, top - 0.05 * s, u + hw * 0.75, top + hh + 0.05 * s, (20, 20, 20)
-            )  # backplate
-            _rect(alb, u - hw / 2, top, u + hw / 2, top + hh, (35, 35, 35))
-            lit = int(rng.integers(3))
-            hues = [
-                rng.choice([rng.uniform(172, 180), rng.uniform(0, 5)]),
-                rng.uniform(12, 22),
-                rng.uniform(60, 90),
-            ]
-            for j in range(3):
-                cy = top + hh * (j + 0.5) / 3
-                col = hsv_colour(hues[j], 230, 255)
-                if j == lit:
-                    _disc(alb, u, cy, hw * 0.36, col)
-                    _disc(emi, u, cy, hw * 0.36, col)
-                else:
-                    _disc(alb, u, cy, hw * 0.36, np.asarray(col, np.float32) * 0.12 + 15)
-            distractors.append(("vehicle_signal", (u - hw * 0.75, top, u + hw * 0.75, top + hh)))
+            _vehicle_signal(alb, emi, u, vg - 3.5 * s, s, rng, distractors)
         elif kind == "person":
             draw_pedestrian(alb, u, vg, rng.uniform(1.5, 1.9) * s, rng)
 
@@ -590,7 +593,15 @@ def make_street(
         d_a = a.distance_m
         s = f / d_a
         vg = proj(0, d_a, 0)[1]
-        draw_pole(alb, a.x, vg - rng.uniform(3.3, 4.2) * s, vg, a.pole_width_px, pole_col)
+        pole_top = vg - rng.uniform(3.3, 4.2) * s
+        if a.role != "far" and rng.random() < 0.35:
+            # a vehicle signal head on the same pole, above the housing: the classic colour-counting trap
+            vs_top = a.bottom_y - a.height_range[1] * 1.1 - 0.15 * s - 1.0 * s
+            pole_top = min(pole_top, vs_top - 0.1 * s)
+            draw_pole(alb, a.x, pole_top, vg, a.pole_width_px, pole_col)
+            _vehicle_signal(alb, emi, a.x, vs_top, s, rng, distractors)
+        else:
+            draw_pole(alb, a.x, pole_top, vg, a.pole_width_px, pole_col)
         if rng.random() < 0.6:  # push-button box on the pole, under the housing
             _rect(alb, a.x - 0.09 * s, vg - 1.2 * s, a.x + 0.09 * s, vg - 0.9 * s, (40, 120, 170))
 
@@ -655,6 +666,24 @@ def make_street(
         sun_xy=sun,
         distractors=distractors,
     )
+
+
+def _vehicle_signal(alb, emi, u, top, s, rng, distractors):
+    """A three-aspect vehicle signal (red/amber/green discs, one lit) with a backplate, ``s`` px per metre."""
+    hw, hh = 0.35 * s, 1.0 * s
+    _rect(alb, u - hw * 0.75, top - 0.05 * s, u + hw * 0.75, top + hh + 0.05 * s, (20, 20, 20))  # backplate
+    _rect(alb, u - hw / 2, top, u + hw / 2, top + hh, (35, 35, 35))
+    lit = int(rng.integers(3))
+    hues = [rng.choice([rng.uniform(174, 180), rng.uniform(0, 5)]), rng.uniform(12, 22), rng.uniform(60, 90)]
+    for j in range(3):
+        cy = top + hh * (j + 0.5) / 3
+        col = hsv_colour(hues[j], 230, 255)
+        if j == lit:
+            _disc(alb, u, cy, hw * 0.36, col)
+            _disc(emi, u, cy, hw * 0.36, col)
+        else:
+            _disc(alb, u, cy, hw * 0.36, np.asarray(col, np.float32) * 0.12 + 15)
+    distractors.append(("vehicle_signal", (u - hw * 0.75, top, u + hw * 0.75, top + hh)))
 
 
 def clip_segment(p0, p1, width, height):
