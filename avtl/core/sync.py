@@ -273,11 +273,14 @@ class DataPointAssembler:
         self._max_point_seen = -1
 
     # --- frames -------------------------------------------------------------------------------------------
-    def frame_slot(self, time_s: float) -> FrameSlot:
-        """Register an arriving frame and say where it goes and whether to analyse it.
+    def frame_slot(self, time_s: float, register: bool = True) -> FrameSlot:
+        """Say where an arriving frame goes and whether to analyse it.
 
         Frames must arrive in presentation order; a frame older than one already seen, or belonging to a point
         already emitted, gets ``selected=False`` and a negative position and is ignored by :meth:`add_frame`.
+        ``register=False`` defers telling the assembler that the video has reached this frame (which lets
+        earlier points complete) to :meth:`register_frame`: a caller that analyses frames asynchronously
+        registers each frame only once the results of the frames before it were added.
         """
         idx = point_index(time_s, self.point_s, self.origin_s)
         if idx < self._next or (self._last_frame_time is not None and time_s <= self._last_frame_time):
@@ -286,9 +289,17 @@ class DataPointAssembler:
         self._last_frame_time = time_s
         pos = self._counts.get(idx, 0)
         self._counts[idx] = pos + 1
-        self._latest_frame_point = max(self._latest_frame_point, idx)
-        self._max_point_seen = max(self._max_point_seen, idx)
-        return FrameSlot(idx, pos, self.policy.selects(pos, self.point_s, self.fps_estimator.fps))
+        slot = FrameSlot(idx, pos, self.policy.selects(pos, self.point_s, self.fps_estimator.fps))
+        if register:
+            self.register_frame(slot)
+        return slot
+
+    def register_frame(self, slot: FrameSlot) -> None:
+        """Record that the video reached ``slot``'s point (see :meth:`frame_slot`)."""
+        if slot.position < 0:
+            return
+        self._latest_frame_point = max(self._latest_frame_point, slot.point)
+        self._max_point_seen = max(self._max_point_seen, slot.point)
 
     def add_frame(self, slot: FrameSlot, time_s: float, payload: object) -> None:
         """Attach the analysis result of a selected frame to its point."""

@@ -22,7 +22,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Iterable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 from avtl.core.decision import (
@@ -212,9 +212,10 @@ class Pipeline:
                     if it is done:
                         break
                     if isinstance(it, VideoFrame) and self.has_video:
-                        slot = self.assembler.frame_slot(it.time_s)
-                        if slot.selected:
-                            pending.append(("frame", slot, it.time_s, pool.submit(self.vision.analyze, it)))
+                        # selection is decided now; the frame counts as arrived when it is settled in order
+                        slot = self.assembler.frame_slot(it.time_s, register=False)
+                        job = pool.submit(self.vision.analyze, it) if slot.selected else None
+                        pending.append(("frame", slot, it.time_s, job))
                     else:
                         pending.append(("item", None, None, it))
                     while pending and (len(pending) > max_pending or _ready(pending[0])):
@@ -230,7 +231,9 @@ class Pipeline:
     def _settle(self, entry) -> list[Decision]:
         kind, slot, t, payload = entry
         if kind == "frame":
-            self.assembler.add_frame(slot, t, payload.result())
+            if payload is not None:
+                self.assembler.add_frame(slot, t, payload.result())
+            self.assembler.register_frame(slot)
             return [self.decide(p) for p in self.assembler.pop_complete()]
         if isinstance(payload, AudioChunk) and self.has_audio:
             if payload.sample_rate != self.sample_rate:
@@ -360,7 +363,7 @@ class Pipeline:
 
 def _ready(entry) -> bool:
     kind, _, _, payload = entry
-    return kind != "frame" or (isinstance(payload, Future) and payload.done())
+    return kind != "frame" or payload is None or payload.done()
 
 
 def decisions_equal(a: list[Decision], b: list[Decision]) -> bool:
