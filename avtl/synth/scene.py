@@ -320,6 +320,9 @@ def make_street(
                 _rect(emi, wx, wy, wx + 2, wy + 2, (60, 120, 160))
         x += bw * rng.uniform(0.7, 1.1)
 
+    # skyline lights are hidden by the facade row drawn over them
+    alb_skyline = alb.copy()
+    emi_far, emi = emi, np.zeros_like(emi)
     facade_bottom = gy(Db)
     px_m = f / Db
     x_m = -(W / 2) / px_m - 2
@@ -629,11 +632,14 @@ def make_street(
 
     # --- light it: reflectance x ambient + emissive (+ bloom), sky unlit by ambient
     emi_back[np.any(alb != alb_facade, axis=2)] = 0
+    emi_far[np.any(alb != alb_skyline, axis=2)] = 0
+    emi_back = cv2.add(emi_back, emi_far)
     emi = cv2.add(emi, emi_back)
     sky_mask = np.all(alb == 0, axis=2)
     # dirt, weathering and uneven light: a low-frequency multiplicative texture over all surfaces
-    grime = cv2.resize(rng.normal(0, 1, (max(2, H // 24), max(2, W // 24))).astype(np.float32), (W, H))
-    shade = ambient * (1.0 + 0.07 * grime)
+    grime = rng.normal(0, 1, (max(2, H // 40), max(2, W // 40))).astype(np.float32)
+    grime = cv2.resize(grime, (W, H), interpolation=cv2.INTER_CUBIC)
+    shade = ambient * (1.0 + 0.035 * grime)
     lit = alb.astype(np.float32) * np.asarray(amb_tint, np.float32) * shade[..., None]
     lit[sky_mask] = sky[sky_mask].astype(np.float32)
     e = emi.astype(np.float32) * 2.0
