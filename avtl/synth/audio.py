@@ -248,6 +248,8 @@ def render_crossing(
     street.low[:] = 0.0
     if condition == "moving":
         add_robot(street, robot_rng, events, ambient_db)
+        # The phone in its mount knocks and rubs now and then as the body sways.
+        add_handling(street, robot_rng, events, ambient_db - 10, rate_hz=0.05)
     elif condition == "handheld":
         add_handling(street, robot_rng, events, ambient_db - 6, rate_hz=0.04)
     street.full += mix
