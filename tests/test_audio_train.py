@@ -231,3 +231,19 @@ def test_cli_train_audio_two_files_and_folder(tmp_path, capsys):
     knn = json.loads((tmp_path / "knn.json").read_text())
     assert knn["input"]["features"] == 36 and knn["feature_config"]["frame_s"] == 0.5
     assert main(["train", "audio", "--red", str(data / "red.wav"), "--out", str(tmp_path / "x.onnx")]) == 1
+
+
+def test_same_seed_gives_the_same_onnx_file(recordings, tmp_path):
+    from avtl.models.manifest import sha256_of
+
+    for name in ("a", "b"):
+        train_audio_model(
+            recordings,
+            MfccConfig(),
+            0.5,
+            "rf",
+            seed=5,
+            out=tmp_path / f"{name}.onnx",
+            classifier_params={"n_estimators": 10, "n_jobs": 2},
+        )
+    assert sha256_of(tmp_path / "a.onnx") == sha256_of(tmp_path / "b.onnx")

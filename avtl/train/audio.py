@@ -423,6 +423,9 @@ def export_onnx(model, n_features: int, path: str | Path) -> Path:
         initial_types=[("features", FloatTensorType([None, n_features]))],
         options={id(final): {"zipmap": False}},
         target_opset={"": 17, "ai.onnx.ml": 3},
+        # A fixed graph name: skl2onnx would otherwise draw a random one and the same seed would not give
+        # the same file (and sha256).
+        name="avtl_audio_classifier",
     )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
