@@ -24,7 +24,6 @@ blocks of any size with :meth:`push`; it returns the onset times (of the burst f
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,9 +40,9 @@ class OnsetConfig:
     tone_hi_hz: float = 750.0
     burst_db: float = 12.0
     high_ratio: float = 0.5
-    tone_db: float = 10.0
+    tone_db: float = 5.0
     tone_ratio: float = 0.3
-    min_tone_s: float = 0.05
+    min_tone_s: float = 0.04
     max_tone_gap: int = 1
     decay_s: float = 0.12
     background_s: float = 1.5
@@ -65,8 +64,7 @@ class OnsetDetector:
         self._above = freqs >= c.floor_hz
         self._window = np.hanning(c.frame_length).astype(np.float32)
         n_bg = max(3, int(round(c.background_s * c.sample_rate / c.hop)))
-        self._bg_high: deque[float] = deque(maxlen=n_bg)
-        self._bg_tone: deque[float] = deque(maxlen=n_bg)
+        self._n_bg = n_bg
         self._decay_frames = max(1, int(round(c.decay_s * c.sample_rate / c.hop)))
         self._min_tone_frames = max(1, int(round(c.min_tone_s * c.sample_rate / c.hop)))
         self.reset()
@@ -80,8 +78,8 @@ class OnsetDetector:
         self._tone_run = 0
         self._tone_gap = 0
         self._last_onset_s: float | None = None
-        self._bg_high.clear()
-        self._bg_tone.clear()
+        self._hist_high = np.zeros(0, np.float64)  # the last n_bg frames' band energies (the background)
+        self._hist_tone = np.zeros(0, np.float64)
 
     def push(self, samples: np.ndarray) -> list[float]:
         """Feed the next block of mono samples (contiguous with the previous one); returns new onset times."""
@@ -97,8 +95,15 @@ class OnsetDetector:
         total = power[:, self._above].sum(axis=1) + 1e-12
         high = power[:, self._high].sum(axis=1)
         tone = power[:, self._tone].sum(axis=1)
+        bg_high, n_hist = self._backgrounds("_hist_high", high)
+        bg_tone, _ = self._backgrounds("_hist_tone", tone)
+        warm = n_hist >= self._n_bg // 3
+        rise_high = 10 * np.log10((high + 1e-12) / (bg_high + 1e-12))
+        rise_tone = 10 * np.log10((tone + 1e-12) / (bg_tone + 1e-12))
+        is_burst = (rise_high >= c.burst_db) & (high / total >= c.high_ratio) & warm
+        is_tone = (rise_tone >= c.tone_db) & (tone / total >= c.tone_ratio) & warm
         for k in range(n):
-            onset = self._step(high[k], tone[k], total[k])
+            onset = self._step(bool(warm[k]), bool(is_burst[k]), bool(is_tone[k]))
             if onset is not None:
                 found.append(onset)
             self._frame_no += 1
@@ -107,19 +112,29 @@ class OnsetDetector:
         self._pending_start += consumed
         return found
 
-    def _step(self, high: float, tone: float, total: float) -> float | None:
+    def _backgrounds(self, name: str, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per frame of the block: the median of the ``n_bg`` frames before it, and how many there were."""
+        hist = getattr(self, name)
+        full = np.concatenate([hist, values])
+        L, n, w = len(hist), len(values), self._n_bg
+        med = np.full(n, np.nan)
+        counts = np.minimum(L + np.arange(n), w)
+        first_full = max(0, w - L)  # frames from here on have a full window
+        for k in range(min(first_full, n)):
+            if L + k > 0:
+                med[k] = np.median(full[: L + k])
+        if first_full < n:
+            windows = np.lib.stride_tricks.sliding_window_view(full[L + first_full - w : L + n - 1], w)
+            med[first_full:] = np.median(windows, axis=1)
+        setattr(self, name, full[-w:])
+        return med, counts
+
+    def _step(self, warm: bool, is_burst: bool, is_tone: bool) -> float | None:
         c = self.config
         onset = None
-        bg_high = float(np.median(self._bg_high)) if self._bg_high else None
-        bg_tone = float(np.median(self._bg_tone)) if self._bg_tone else None
-        warm = len(self._bg_high) >= self._bg_high.maxlen // 3
         if warm:
             if self._burst_frame is not None and self._frame_no - self._last_burst_frame > self._decay_frames:
                 self._burst_frame = None
-            rise_high = 10 * np.log10((high + 1e-12) / (bg_high + 1e-12))
-            rise_tone = 10 * np.log10((tone + 1e-12) / (bg_tone + 1e-12))
-            is_burst = rise_high >= c.burst_db and high / total >= c.high_ratio
-            is_tone = rise_tone >= c.tone_db and tone / total >= c.tone_ratio
             if is_burst:
                 # a burst run starts here unless the previous frame was part of it: the latest burst before
                 # the tone is the alert's (an earlier click is a walk tick)
@@ -145,8 +160,6 @@ class OnsetDetector:
                 if self._tone_gap > c.max_tone_gap:
                     self._burst_frame = None
                     self._tone_run = 0
-        self._bg_high.append(high)
-        self._bg_tone.append(tone)
         return onset
 
 
