@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from avtl.cli.common import add_seed, progress
+from avtl.cli.common import progress
 from avtl.cli.train_audio import add_audio_data_args, add_split_args
 
 
@@ -69,7 +69,7 @@ def register(subparsers) -> None:
     p.add_argument("--neighbors", type=int, default=5, help="k for k-NN")
     p.add_argument("--jobs", type=int, default=2, help="parallel fits (processes)")
     add_split_args(p)
-    add_seed(p)
+    p.add_argument("--seed", type=int, default=0, help="random seed (split and classifier)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.set_defaults(func=run_sweep)
 

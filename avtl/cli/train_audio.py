@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from avtl.cli.common import add_seed, progress
+from avtl.cli.common import progress
 
 
 def add_audio_data_args(p: argparse.ArgumentParser) -> None:
@@ -22,23 +22,19 @@ def add_audio_data_args(p: argparse.ArgumentParser) -> None:
         "--max-seconds",
         type=float,
         default=None,
-        help="use at most this many seconds of audio per class (the first ones); default all",
+        help="use at most this many seconds of audio per class (the first ones); all when not given",
     )
-    p.add_argument("--sample-rate", type=int, default=16000, help="feature sample rate in Hz (default 16000)")
+    p.add_argument("--sample-rate", type=int, default=16000, help="feature sample rate in Hz")
 
 
 def add_split_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--test-fraction", type=float, default=0.3, help="held-out fraction (default 0.3, as the paper)"
-    )
-    p.add_argument(
-        "--blocks", type=int, default=10, help="contiguous blocks per recording for the split (default 10)"
-    )
+    p.add_argument("--test-fraction", type=float, default=0.3, help="held-out fraction (0.3 as in the paper)")
+    p.add_argument("--blocks", type=int, default=10, help="contiguous blocks per recording for the split")
     p.add_argument(
         "--guard-s",
         type=float,
         default=1.0,
-        help="seconds dropped on both sides of each train/test boundary (default 1.0)",
+        help="seconds dropped on both sides of each train/test boundary",
     )
 
 
@@ -72,7 +68,7 @@ def register(subparsers) -> None:
     p.add_argument("--neighbors", type=int, default=5, help="k for k-NN")
     p.add_argument("--jobs", type=int, default=2, help="cores for fitting")
     add_split_args(p)
-    add_seed(p)
+    p.add_argument("--seed", type=int, default=0, help="random seed (split and classifier)")
     p.add_argument(
         "--out", type=Path, required=True, help="output MODEL.onnx (MODEL.json is written beside it)"
     )
