@@ -332,10 +332,10 @@ def _gait_camera(n, fps, rng, k, target0, frame_wh):
     # the stride frequency wanders a little (terrain, speed); integrate it into a phase
     freq = gait_hz * (1 + 0.03 * _smooth_noise(n, fps, rng, 0.2))
     phase = 2 * math.pi * np.cumsum(freq) / fps + rng.uniform(0, 2 * math.pi)
-    bob_amp = rng.uniform(9, 22) * k
+    bob_amp = rng.uniform(12, 24) * k
     sway_amp = rng.uniform(5, 14) * k
     roll_amp = math.radians(rng.uniform(0.6, 1.8))
-    walking = np.clip(0.75 + 0.35 * _smooth_noise(n, fps, rng, 0.05), 0.3, 1.0)  # gait intensity (pauses)
+    walking = np.clip(0.85 + 0.3 * _smooth_noise(n, fps, rng, 0.05), 0.5, 1.0)  # gait intensity (slowdowns)
     kick = np.maximum(0, np.sin(2 * phase + 0.7)) ** 8  # footfall impacts, two per stride in a trot
     bob = walking * (bob_amp * np.sin(phase) + 0.35 * bob_amp * kick)
     sway = walking * sway_amp * np.sin(phase + rng.uniform(0.8, 2.2))
@@ -677,9 +677,9 @@ def _plan_occluders(
         if window is None:
             misses += 1
             continue
-        # a clear stretch now and then, and always after ~10 s of continuous cover
-        if rng.random() < 0.35 or cursor - covered_since > 10.0:
-            clear = rng.uniform(1.0, 4.0)
+        # a clear stretch now and then, and always after ~7 s of continuous cover
+        if rng.random() < 0.35 or cursor - covered_since > 7.0:
+            clear = rng.uniform(1.5, 4.0)
             covered_since = cursor + clear
         else:
             clear = rng.uniform(-0.6, 0.3)
@@ -889,7 +889,7 @@ def plan_video(spec: VideoSpec) -> VideoPlan:
         world_h_housing = h0 / s0
         margin = 1.12
         ww = int(math.ceil(W / s0 * margin)) + 2 * int(0.1 * W / s0)
-        wh = int(math.ceil(H / s0 * margin)) + 2 * int(0.06 * H / s0)
+        wh = int(math.ceil(H / s0 * margin)) + 2 * int(0.12 * H / s0)
     else:
         scale = np.ones(n)
         roll = np.zeros(n)
@@ -904,6 +904,8 @@ def plan_video(spec: VideoSpec) -> VideoPlan:
         spec, lighting, (ww, wh), f_world, world_h_housing
     )
     anchor = ((housing_w[0] + housing_w[2]) / 2, (housing_w[1] + housing_w[3]) / 2)
+    if moving:
+        target = _smooth_fit(target, scale, roll, anchor, (ww, wh), (W, H), fps)
     target = _fit_targets(target, scale, roll, anchor, (ww, wh), (W, H))
     if not moving:  # integer crops: the translation must be whole pixels
         tx = np.round(target[:, 0] - anchor[0])
@@ -970,6 +972,19 @@ def _still_margin(size: int) -> int:
     return int(0.1 * size) // 2 * 2
 
 
+def _smooth_fit(target, scale, roll, anchor, world_wh, frame_wh, fps):
+    """Keep the frame inside the world by steering the whole path slowly (over ~a second) rather than
+    clamping frame by frame, which would flatten the gait bob at the world's edges."""
+    from scipy.ndimage import gaussian_filter1d, maximum_filter1d, minimum_filter1d
+
+    corr = _fit_targets(target, scale, roll, anchor, world_wh, frame_wh) - target
+    size = max(3, int(1.2 * fps))
+    push_up = maximum_filter1d(np.maximum(corr, 0), size=size, axis=0, mode="nearest")
+    push_down = minimum_filter1d(np.minimum(corr, 0), size=size, axis=0, mode="nearest")
+    steer = gaussian_filter1d(push_up + push_down, sigma=0.3 * fps, axis=0, mode="nearest")
+    return target + steer
+
+
 def _fit_targets(target, scale, roll, anchor, world_wh, frame_wh):
     """Shift the housing's frame position where needed so the frame never looks past the world's edges."""
     ww, wh = world_wh
@@ -1027,11 +1042,14 @@ def render_frames(
         m = plan.matrices[i]
         aspect = plan.aspects[i]
         world = plan.worlds[aspect]
+        frame = np.empty((H, W, 3), np.uint8)
         if plan.integer_camera:
             x0, y0 = int(round(-m[0, 2])), int(round(-m[1, 2]))
-            frame = world[y0 : y0 + H, x0 : x0 + W].copy()
+            np.copyto(frame, world[y0 : y0 + H, x0 : x0 + W])
         else:
-            frame = cv2.warpAffine(world, m, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            cv2.warpAffine(
+                world, m, (W, H), dst=frame, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            )
         hb = _transform_box(m, plan.housing_world)
         hb_c = _clip_box(hb, W, H)
         in_view = hb_c[2] > hb_c[0] and hb_c[3] > hb_c[1]
