@@ -30,6 +30,14 @@ def register(subparsers) -> None:
     )
     p.add_argument("--model", default="yolov8n.yaml", help="architecture YAML when training from scratch")
     p.add_argument("--epochs", type=int, default=20)
+    p.add_argument(
+        "--time",
+        type=float,
+        default=None,
+        metavar="HOURS",
+        help="train for this many hours instead of --epochs (Ultralytics re-plans epochs after the first); "
+        "the manifest records the epochs run, which --epochs reproduces",
+    )
     p.add_argument("--imgsz", type=int, default=320, help="training image size (long side)")
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--workers", type=int, default=2, help="data loader workers")
@@ -46,6 +54,11 @@ def register(subparsers) -> None:
         action="store_true",
         help="train on windows of the images reduced to the run-time scale of --export-size (so small "
         "housings keep the size the exported detector sees while training at --imgsz); see docs/vision.md",
+    )
+    p.add_argument(
+        "--final-val",
+        default="val,test",
+        help="splits to validate the best checkpoint on after training (comma-separated; '' for none)",
     )
     p.add_argument("--no-val", action="store_true", help="validate only after the last epoch (faster)")
     p.add_argument(
@@ -97,6 +110,8 @@ def run(args) -> int:
         close_mosaic=args.close_mosaic,
         cache="ram" if args.cache else False,
         scale_matched=args.scale_matched,
+        time_hours=args.time,
+        final_val_splits=tuple(x for x in args.final_val.split(",") if x),
     )
     command = "avtl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     result = train_detector(cfg, command=command, progress=progress)

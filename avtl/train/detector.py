@@ -64,6 +64,9 @@ class DetectorTrainConfig:
     cache: bool | str = False
     mosaic: float = 1.0
     scale_matched: bool = False
+    time_hours: float | None = None
+    final_val_splits: tuple[str, ...] = ("val", "test")
+    max_val_windows: int = 100
     close_mosaic: int = 5
     extra: dict = field(default_factory=dict)
 
@@ -135,6 +138,7 @@ def scale_matched_dataset(
     imgsz: int,
     seed: int = 0,
     fraction: float | int = 1.0,
+    max_val: int | None = 100,
     negatives: float = 0.1,
     min_kept: float = 0.5,
     progress=None,
@@ -146,7 +150,7 @@ def scale_matched_dataset(
     window of ``imgsz / scale`` pixels (960x540 of a 1080p frame) around a housing, reduced by the run-time
     scale, keeps the run-time pixel scale at the cost of training at 320. One window per image, around a
     random object (a random window for a ``negatives`` share); boxes under ``min_kept`` inside are dropped.
-    Splits ``val`` / ``test`` are cropped the same way (one window each) for the per-epoch validation.
+    The first ``max_val`` images of ``val`` are cropped the same way for the per-epoch validation.
     """
     import cv2
 
@@ -155,11 +159,15 @@ def scale_matched_dataset(
     rng = np.random.default_rng(seed)
     names = read_class_names(data_yaml)
     splits = {}
-    for split in dataset_splits(data_yaml):
+    for split in ("train", "val"):
+        if split not in dataset_splits(data_yaml):
+            continue
         _, samples = read_yolo_dataset(data_yaml, split=split)
         if split == "train" and fraction != 1.0:
             count = int(fraction) if fraction > 1 else max(1, round(len(samples) * float(fraction)))
             samples = samples[:count]
+        if split == "val" and max_val:
+            samples = samples[:max_val]
         it = progress(samples, desc=f"scale-matched {split}", unit="img") if progress else samples
         for sample in it:
             img = cv2.imread(str(sample.image_path), cv2.IMREAD_COLOR)
@@ -198,6 +206,13 @@ def scale_matched_dataset(
             )
         splits[split] = f"images/{split}"
     return write_data_yaml(out_root, names, splits)
+
+
+def _epochs_completed(results_dir: Path) -> int | None:
+    csv_path = results_dir / "results.csv"
+    if not csv_path.is_file():
+        return None
+    return max(0, len(csv_path.read_text().strip().splitlines()) - 1)
 
 
 def _box_metrics(results) -> dict:
@@ -251,7 +266,14 @@ def train_detector(
     source = data
     if cfg.scale_matched:
         source = scale_matched_dataset(
-            data, out / "scale-matched", export_hw, cfg.imgsz, cfg.seed, cfg.fraction, progress=progress
+            data,
+            out / "scale-matched",
+            export_hw,
+            cfg.imgsz,
+            cfg.seed,
+            cfg.fraction,
+            max_val=cfg.max_val_windows,
+            progress=progress,
         )
     train_data, val_data = source, data
     if cfg.kind == "single" and len(names) > 1:
@@ -282,6 +304,7 @@ def train_detector(
         cache=cfg.cache,
         mosaic=cfg.mosaic,
         close_mosaic=cfg.close_mosaic,
+        time=cfg.time_hours,
         amp=False,
         verbose=True,
     )
@@ -293,10 +316,11 @@ def train_detector(
     if not best.is_file():
         best = results_dir / "weights" / "last.pt"
 
+    epochs_run = _epochs_completed(results_dir)
     trained = YOLO(str(best))
     metrics: dict = {}
     for split in dataset_splits(data):
-        if split == "train":
+        if split not in cfg.final_val_splits:
             continue
         r = trained.val(
             data=str(val_data),
@@ -358,7 +382,8 @@ def train_detector(
             "kind": cfg.kind,
             "command": command or " ".join(sys.argv),
             "seed": cfg.seed,
-            "epochs": cfg.epochs,
+            "epochs": epochs_run if cfg.time_hours else cfg.epochs,
+            "time_hours": cfg.time_hours,
             "imgsz": cfg.imgsz,
             "batch": cfg.batch,
             "fraction": cfg.fraction,
