@@ -10,6 +10,7 @@ from vision_fixtures import GREEN_HUE, RED_HUE, housing_crop, hsv_colour
 from avtl.core.hsv import (
     DEFAULT_PROFILE,
     NORTH_AMERICA_PROFILE,
+    PAPER_PROFILE,
     ColourProfile,
     HSVStateClassifier,
     HueRange,
@@ -26,20 +27,22 @@ def solid(bgr, h=10, w=10):
     return img
 
 
-def test_default_profile_is_the_papers():
-    assert [(r.lo, r.hi) for r in DEFAULT_PROFILE.classes["green"]] == [(75, 100)]
-    assert [(r.lo, r.hi) for r in DEFAULT_PROFILE.classes["red"]] == [(170, 180)]
-    assert all(r.s_min == 0 and r.v_min == 0 for rs in DEFAULT_PROFILE.classes.values() for r in rs)
+def test_default_profile_is_the_papers_hues_with_a_low_floor():
+    for prof in (PAPER_PROFILE, DEFAULT_PROFILE):
+        assert [(r.lo, r.hi) for r in prof.classes["green"]] == [(75, 100)]
+        assert [(r.lo, r.hi) for r in prof.classes["red"]] == [(170, 180)]
+    assert all(r.s_min == 0 and r.v_min == 0 for rs in PAPER_PROFILE.classes.values() for r in rs)
+    assert all((r.s_min, r.v_min) == (60, 80) for rs in DEFAULT_PROFILE.classes.values() for r in rs)
 
 
 def test_percentages_follow_the_formula():
     img = np.zeros((10, 10, 3), np.uint8)
     img[:3] = hsv_colour(RED_HUE)  # 30 red pixels
     img[3:10, :1] = hsv_colour(GREEN_HUE)  # 7 green pixels
-    p_red, p_green = pixel_percentages(img)
+    p_red, p_green = pixel_percentages(img, PAPER_PROFILE)
     assert p_red == pytest.approx(100 * 30 / 37)
     assert p_green == pytest.approx(100 * 7 / 37)
-    r = HSVStateClassifier().classify(img)
+    r = HSVStateClassifier(PAPER_PROFILE).classify(img)
     assert r.state == LightState.RED
     assert (r.red_pixels, r.green_pixels) == (30, 7)
     assert r.confidence == pytest.approx(30 / 37)
@@ -100,7 +103,7 @@ def test_synthetic_housing_crops_are_classified():
         assert states.count(want) == 20
     # Sensor noise on a dark housing with nothing lit gives arbitrary hues, some inside the ranges: hue
     # alone then guesses, while a saturation / value floor leaves it unavailable.
-    floored = HSVStateClassifier(DEFAULT_PROFILE.with_floor(s_min=60, v_min=80))
+    floored = HSVStateClassifier(DEFAULT_PROFILE)
     dark = [floored.classify(housing_crop(None, rng)).state for _ in range(10)]
     assert dark == [LightState.UNAVAILABLE] * 10
 
@@ -115,7 +118,7 @@ def test_north_american_profile_white_figure_and_orange_hand():
     assert clf.classify(walk).state == LightState.GREEN
     assert clf.classify(hand).state == LightState.RED
     # The paper's hue-only profile cannot see a white figure at all.
-    assert HSVStateClassifier().classify(walk).state == LightState.UNAVAILABLE
+    assert HSVStateClassifier(PAPER_PROFILE).classify(walk).state == LightState.UNAVAILABLE
 
 
 def test_floor_profile_ignores_dark_and_grey_pixels():
@@ -123,9 +126,10 @@ def test_floor_profile_ignores_dark_and_grey_pixels():
         [np.full((10, 10), 90, np.uint8), np.full((10, 10), 120, np.uint8), np.full((10, 10), 25, np.uint8)]
     )
     bgr = cv2.cvtColor(noisy_dark, cv2.COLOR_HSV2BGR)
-    assert HSVStateClassifier(DEFAULT_PROFILE).classify(bgr).state == LightState.GREEN
-    floored = DEFAULT_PROFILE.with_floor(s_min=60, v_min=80)
+    assert HSVStateClassifier(PAPER_PROFILE).classify(bgr).state == LightState.GREEN
+    floored = PAPER_PROFILE.with_floor(s_min=60, v_min=80)
     assert HSVStateClassifier(floored).classify(bgr).state == LightState.UNAVAILABLE
+    assert HSVStateClassifier().classify(bgr).state == LightState.UNAVAILABLE
 
 
 def test_crop_box_clips_to_the_image():

@@ -59,7 +59,8 @@ def test_evaluate_cli_writes_report(tiny_model, tmp_path):
     onnx = out / "ptl-detector-single.onnx"
     r = subprocess.run(
         [sys.executable, "-m", "avtl", "vision", "evaluate", str(data), "--split", "val",
-         "--single", str(onnx), "--multi", str(onnx), "--floor", "60,80", "--out", str(tmp_path / "ev")],
+         "--single", str(onnx), "--multi", str(onnx), "--ranges", "paper-au", "--floor", "60,80",
+         "--out", str(tmp_path / "ev")],
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:]

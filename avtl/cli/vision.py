@@ -22,7 +22,8 @@ def _add_profile_args(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="FILE|NAME",
         help="colour profile (JSON/YAML from hue-histogram --write-config, or a built-in name: paper-au, "
-        "north-america); repeat to compare several (default: the paper's hue ranges)",
+        "north-america); repeat to compare several (default: paper-au, the paper's hue-only ranges, and "
+        "default, the same hues counting only pixels with S>=60 and V>=80)",
     )
     p.add_argument(
         "--floor",
@@ -129,7 +130,8 @@ def _profiles(args) -> list:
     from avtl.core.hsv import DEFAULT_PROFILE
     from avtl.models.colour_profile import load_profile
 
-    specs = args.ranges or ["default"]
+    # Without --ranges: the paper's hue-only ranges and avtl's default (the same hues with a low S/V floor).
+    specs = args.ranges or ["paper-au", "default"]
     profiles = []
     for spec in specs:
         p = DEFAULT_PROFILE if spec == "default" else load_profile(spec)

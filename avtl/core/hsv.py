@@ -180,9 +180,17 @@ PAPER_PROFILE = ColourProfile(
     description="Gupta & Cosgun 2024: hue only, green 75-100, red 170-180 (OpenCV scale)",
 )
 
-#: The default: the paper's hue ranges, hue only, exactly as published (see docs/vision.md for the measured
-#: effect of a saturation / value floor, offered as ``PAPER_PROFILE.with_floor``).
-DEFAULT_PROFILE = PAPER_PROFILE
+#: Saturation / value floor of the default profile. Sensor noise on the near-black housing and the dim,
+#: faintly tinted unlit aspect (about S 45, V 45) have hues inside the paper's ranges; on the synthetic set's
+#: ground-truth crops hue alone was right on 76.4 % and this floor on 87.3 % (docs/vision.md).
+DEFAULT_FLOOR = (60, 80)
+
+#: The default: the paper's hue ranges with the low S / V floor above (``PAPER_PROFILE`` is hue only).
+DEFAULT_PROFILE = ColourProfile(
+    PAPER_PROFILE.with_floor(*DEFAULT_FLOOR).classes,
+    name="default",
+    description="paper's hues (green 75-100, red 170-180) counting only pixels with S>=60 and V>=80",
+)
 
 #: Example for North American signals: WALK is a white (lunar white) walking figure, which only low
 #: saturation and high value can describe; DON'T WALK an orange (Portland orange) raised hand.

@@ -10,8 +10,9 @@ automatically:
 2. Hues common to every class (the dark housing, the background, achromatic pixels, which OpenCV reports
    with hue 0) cancel: a class's *exclusive* mass at hue ``h`` is ``max(0, p_c(h) - max_other p_o(h))``.
 3. From the exclusive-mass peak, a contiguous interval (wrapping if needed) grows towards the heavier
-   neighbour until it holds ``mass`` of the exclusive mass reachable without crossing a hue where another
-   class dominates; it never overlaps another class's interval.
+   neighbour until it holds ``mass`` of the exclusive mass reachable without crossing a hue where the class
+   has less than ``min_share`` of its peak exclusive mass (another class dominating there included); it
+   never overlaps another class's interval.
 
 Pure: numpy and cv2 on arrays.
 """
@@ -26,7 +27,8 @@ from avtl.core.hsv import HUE_MAX, ColourProfile, HueRange, to_hsv
 
 
 def hue_histogram(bgr_crop: np.ndarray, s_min: int = 0, v_min: int = 0, normalise: bool = True) -> np.ndarray:
-    """Pixel count per OpenCV hue 0..179 of a BGR crop (pixels below ``s_min`` / ``v_min`` left out).
+    """Pixel count per OpenCV hue 0..179 of a BGR crop (pixels below ``s_min`` / ``v_min``, and achromatic
+    pixels, S = 0, left out).
 
     ``normalise`` divides by the number of pixels counted, so that crops of different sizes weigh the same
     in an average (the paper's "averaged" histogram); an empty selection gives all zeros.
@@ -34,9 +36,8 @@ def hue_histogram(bgr_crop: np.ndarray, s_min: int = 0, v_min: int = 0, normalis
     if bgr_crop.size == 0:
         return np.zeros(HUE_MAX, np.float64)
     hsv = to_hsv(bgr_crop).reshape(-1, 3)
-    keep = np.ones(len(hsv), bool)
-    if s_min:
-        keep &= hsv[:, 1] >= s_min
+    # Hue is undefined for achromatic pixels; OpenCV reports 0 for them, which would pile greys onto red.
+    keep = hsv[:, 1] >= max(1, s_min)
     if v_min:
         keep &= hsv[:, 2] >= v_min
     hist = np.bincount(hsv[keep, 0], minlength=HUE_MAX)[:HUE_MAX].astype(np.float64)
@@ -95,17 +96,28 @@ def exclusive_mass(hists: dict[str, np.ndarray], smooth: int = 3) -> dict[str, n
     return out
 
 
-def _grow_interval(excl: np.ndarray, blocked: np.ndarray, mass: float) -> tuple[int, int] | None:
-    """Contiguous circular interval around the peak of ``excl`` holding ``mass`` of its reachable mass."""
+def _grow_interval(
+    excl: np.ndarray, blocked: np.ndarray, mass: float, min_share: float = 0.1
+) -> tuple[int, int] | None:
+    """Contiguous circular interval around the peak of ``excl`` holding ``mass`` of its reachable mass.
+
+    The reachable region stops at hues whose exclusive mass is under ``min_share`` of the peak's, so that
+    a long tail of noise-level differences (sensor noise on a dark housing spreads over every hue) is not
+    swallowed.
+    """
     n = len(excl)
     if excl.max() <= 0:
         return None
     peak = int(np.argmax(excl))
-    # Reachable region: walk both ways from the peak while there is exclusive mass and no block.
+    floor = max(min_share * excl[peak], 0.0)
+
+    def open_(i: int) -> bool:
+        return excl[i % n] > floor and not blocked[i % n]
+
     left = right = peak
-    while excl[(left - 1) % n] > 0 and not blocked[(left - 1) % n] and (right - left + 1) < n:
+    while open_(left - 1) and (right - left + 1) < n:
         left -= 1
-    while excl[(right + 1) % n] > 0 and not blocked[(right + 1) % n] and (right - left + 1) < n:
+    while open_(right + 1) and (right - left + 1) < n:
         right += 1
     reachable = sum(excl[i % n] for i in range(left, right + 1))
     lo = hi = peak
@@ -132,10 +144,12 @@ def fit_hue_ranges(
     smooth: int = 3,
     s_min: int = 0,
     v_min: int = 0,
+    min_share: float = 0.1,
 ) -> dict[str, HueRange]:
     """One hue range per class from averaged histograms (see the module docstring for the method).
 
-    ``mass``: fraction of a class's reachable exclusive mass the range must hold. ``s_min`` / ``v_min`` are
+    ``mass``: fraction of a class's reachable exclusive mass the range must hold; ``min_share``: hues with
+    less exclusive mass than this share of the peak's end the reachable region. ``s_min`` / ``v_min`` are
     copied into the ranges (use the values the histograms were computed with). A class with no exclusive
     mass gets no range (it is missing from the result).
     """
@@ -150,7 +164,7 @@ def fit_hue_ranges(
     for c in order:
         e = excl[c].copy()
         e[taken] = 0
-        got = _grow_interval(e, taken, mass)
+        got = _grow_interval(e, taken, mass, min_share)
         if got is None:
             continue
         lo, hi = got
