@@ -21,17 +21,19 @@ def register(subparsers) -> None:
             "NAME.labels.csv (start_s,end_s,state,condition) and NAME.boxes.csv (per-frame housing box, "
             "visible fraction, lit-figure box)."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--condition", choices=_CONDITIONS, default="stationary", help="test condition")
-    p.add_argument("--seconds", type=float, default=20.0, help="clip length")
+    p.add_argument(
+        "--condition", choices=_CONDITIONS, default="stationary", help="test condition (default stationary)"
+    )
+    p.add_argument("--seconds", type=float, default=20.0, help="clip length in seconds (default 20)")
     add_seed(p)
     add_out(p, help="output folder (writes <condition>_s<seed>.mp4 there) or a path ending in .mp4")
-    p.add_argument("--width", type=int, default=1920)
-    p.add_argument("--height", type=int, default=1080)
-    p.add_argument("--fps", type=int, default=30)
+    _add_frame_options(p)
     p.add_argument(
-        "--profile", choices=("au", "us"), default="au", help="accessible-signal sounds and housing"
+        "--profile",
+        choices=("au", "us"),
+        default="au",
+        help="accessible-signal sounds and housing style (default au)",
     )
     p.add_argument("--lighting", choices=_LIGHTINGS, default=None, help="default: drawn from the seed")
     p.add_argument(
@@ -40,9 +42,13 @@ def register(subparsers) -> None:
         default=None,
         help="housing height at the start, in px of a 1080-line frame (default: drawn from the seed)",
     )
-    p.add_argument("--crf", type=int, default=23, help="libx264 quality (lower = better, bigger)")
     p.add_argument(
-        "--preset", default="ultrafast", help="libx264 preset (slower presets fall below real time)"
+        "--crf", type=int, default=23, help="libx264 quality, lower = better and bigger (default 23)"
+    )
+    p.add_argument(
+        "--preset",
+        default="ultrafast",
+        help="libx264 preset (default ultrafast; slower ones fall below real time)",
     )
     p.add_argument("--preview", action="store_true", help="also write NAME.preview.png (contact sheet)")
     p.set_defaults(func=_video)
@@ -55,17 +61,22 @@ def register(subparsers) -> None:
             "30-60 s clips per condition with different seeds, lighting, devices and housing sizes, "
             "written as OUT/<condition>/*.mp4 (+ .labels.csv, .boxes.csv), OUT/index.json, OUT/index.csv."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_out(b, help="output folder")
     add_seed(b)
-    b.add_argument("--minutes-per-condition", type=float, default=2.0, help="video minutes per condition")
-    b.add_argument("--width", type=int, default=1920)
-    b.add_argument("--height", type=int, default=1080)
-    b.add_argument("--fps", type=int, default=30)
+    b.add_argument(
+        "--minutes-per-condition", type=float, default=2.0, help="video minutes per condition (default 2)"
+    )
+    _add_frame_options(b)
     b.add_argument("--preview", action="store_true", help="write a contact sheet beside each clip")
     b.add_argument("--overwrite", action="store_true", help="regenerate clips that already exist")
     b.set_defaults(func=_benchmark)
+
+
+def _add_frame_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--width", type=int, default=1920, help="frame width in px (default 1920)")
+    p.add_argument("--height", type=int, default=1080, help="frame height in px (default 1080)")
+    p.add_argument("--fps", type=int, default=30, help="frame rate (default 30)")
 
 
 def resolve_video_path(out: Path, condition: str, seed: int) -> Path:

@@ -327,7 +327,6 @@ def _still_camera(n, fps, rng, k, target0):
 def _gait_camera(n, fps, rng, k, target0, frame_wh):
     """A trotting quadruped: bob (pitch), sway (yaw) and roll at the gait frequency with footfall kicks at
     twice it, drifting heading and a slow approach. Returns (scale_growth, roll, target, gait_hz)."""
-    t = np.arange(n) / fps
     gait_hz = float(rng.uniform(2.1, 2.9))
     # the stride frequency wanders a little (terrain, speed); integrate it into a phase
     freq = gait_hz * (1 + 0.03 * _smooth_noise(n, fps, rng, 0.2))
@@ -356,7 +355,7 @@ def _gait_camera(n, fps, rng, k, target0, frame_wh):
     progress = np.cumsum(speed)
     progress = (progress - progress[0]) / max(progress[-1] - progress[0], 1e-9)
     growth = growth_total**progress
-    return growth, roll, target, gait_hz, t
+    return growth, roll, target, gait_hz
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -398,7 +397,7 @@ _CARS = [
 ]
 
 
-def _cylinder_shading(img: np.ndarray, mask: np.ndarray, strength: float) -> None:
+def _cylinder_shading(img: np.ndarray, strength: float) -> None:
     """Darken toward the left and right edges of each row's extent (round bodies)."""
     w = img.shape[1]
     xs = np.linspace(-1, 1, w, dtype=np.float32)
@@ -487,7 +486,7 @@ def _pedestrian_sprite(h: int, rng, lighting: str) -> tuple[list[np.ndarray], li
                 (int(cx + sh_w * 1.5), int(0.55 * h)),
                 colour=bag_col,
             )
-        _cylinder_shading(img, m, 0.45)
+        _cylinder_shading(img, 0.45)
         _texture(img, rng, 4.0)
         poses_bgr.append(img)
         poses_mask.append(cv2.threshold(m, 127, 255, cv2.THRESH_BINARY)[1])
@@ -880,7 +879,7 @@ def plan_video(spec: VideoSpec) -> VideoPlan:
     target0[1] = min(target0[1], H * 0.62 - 0.5 * h0)
 
     if moving:
-        growth, roll, target, gait_hz, _ = _gait_camera(n, fps, cam_rng, k, target0, (W, H))
+        growth, roll, target, gait_hz = _gait_camera(n, fps, cam_rng, k, target0, (W, H))
         g_end = float(growth[-1])
         # world drawn at the geometric middle of the zoom so the output is never up- or down-scaled by more
         # than sqrt(growth) (keeps the housing sharp at both ends)
@@ -1251,11 +1250,17 @@ def generate_video(
                 captured.append((frame.copy(), gt))
             if on_frame is not None:
                 on_frame(i)
-    finally:
+    except BaseException:
         jobs.put(None)
         encoder.join()
         writer.close()
+        video_path.unlink(missing_ok=True)  # no half-written clip that looks like a finished one
+        raise
+    jobs.put(None)
+    encoder.join()
+    writer.close()
     if failure:
+        video_path.unlink(missing_ok=True)
         raise failure[0]
 
     intervals = label_intervals(plan.phases, spec.condition)
