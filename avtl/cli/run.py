@@ -61,18 +61,22 @@ def add_pipeline_options(p: argparse.ArgumentParser) -> None:
     s.add_argument("--sequential", action="store_true", help="decode and analyse in one thread (no overlap)")
 
 
+def model_kwargs_from_args(args) -> dict:
+    return {
+        "detector": args.detector,
+        "audio": args.audio_model,
+        "fusion": args.fusion_model,
+        "detector_conf": args.conf,
+        "detector_backend": args.backend,
+        "hsv_profile": args.hsv_profile,
+        "threads": args.threads,
+    }
+
+
 def models_from_args(args):
     from avtl.pipeline.runner import Models
 
-    return Models.load(
-        detector=args.detector,
-        audio=args.audio_model,
-        fusion=args.fusion_model,
-        detector_conf=args.conf,
-        detector_backend=args.backend,
-        hsv_profile=args.hsv_profile,
-        threads=args.threads,
-    )
+    return Models.load(**model_kwargs_from_args(args))
 
 
 def config_from_args(args, keep_frames: bool = False):
