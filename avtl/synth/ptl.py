@@ -145,24 +145,24 @@ def _head(mask, cx, cy, r, n):
 def draw_standing(n: int) -> np.ndarray:
     """The Australian red 'don't walk' figure: a person standing square, arms at the sides."""
     m = np.zeros((n, n), np.uint8)
-    _head(m, 0.5, 0.17, 0.085, n)
-    _poly(m, [(0.37, 0.30), (0.63, 0.30), (0.62, 0.60), (0.38, 0.60)], n)  # torso
-    _limb(m, [(0.36, 0.33), (0.33, 0.47), (0.335, 0.58)], 0.065, n)  # arms
-    _limb(m, [(0.64, 0.33), (0.67, 0.47), (0.665, 0.58)], 0.065, n)
-    _limb(m, [(0.445, 0.60), (0.44, 0.87)], 0.085, n)  # legs together
-    _limb(m, [(0.555, 0.60), (0.56, 0.87)], 0.085, n)
+    _head(m, 0.5, 0.16, 0.095, n)
+    _poly(m, [(0.35, 0.29), (0.65, 0.29), (0.64, 0.61), (0.36, 0.61)], n)  # torso
+    _limb(m, [(0.34, 0.33), (0.31, 0.47), (0.315, 0.59)], 0.08, n)  # arms
+    _limb(m, [(0.66, 0.33), (0.69, 0.47), (0.685, 0.59)], 0.08, n)
+    _limb(m, [(0.44, 0.60), (0.435, 0.87)], 0.11, n)  # legs together
+    _limb(m, [(0.56, 0.60), (0.565, 0.87)], 0.11, n)
     return m
 
 
 def draw_walking(n: int) -> np.ndarray:
     """The green 'walk' figure: mid-stride, leaning forward, arms swinging."""
     m = np.zeros((n, n), np.uint8)
-    _head(m, 0.54, 0.15, 0.08, n)
-    _limb(m, [(0.52, 0.29), (0.48, 0.55)], 0.12, n)  # torso
-    _limb(m, [(0.53, 0.31), (0.63, 0.43), (0.70, 0.52)], 0.06, n)  # front arm
-    _limb(m, [(0.51, 0.31), (0.41, 0.43), (0.33, 0.50)], 0.06, n)  # back arm
-    _limb(m, [(0.49, 0.55), (0.59, 0.70), (0.66, 0.87)], 0.08, n)  # front leg
-    _limb(m, [(0.47, 0.55), (0.41, 0.71), (0.32, 0.85)], 0.08, n)  # back leg
+    _head(m, 0.54, 0.15, 0.09, n)
+    _limb(m, [(0.52, 0.29), (0.48, 0.55)], 0.15, n)  # torso
+    _limb(m, [(0.53, 0.31), (0.63, 0.43), (0.70, 0.52)], 0.075, n)  # front arm
+    _limb(m, [(0.51, 0.31), (0.41, 0.43), (0.33, 0.50)], 0.075, n)  # back arm
+    _limb(m, [(0.49, 0.55), (0.59, 0.70), (0.66, 0.87)], 0.1, n)  # front leg
+    _limb(m, [(0.47, 0.55), (0.41, 0.71), (0.32, 0.85)], 0.1, n)  # back leg
     return m
 
 
@@ -186,7 +186,8 @@ def _lighting_params(lighting: str, rng: np.random.Generator) -> dict:
         return dict(
             ambient=rng.uniform(0.8, 1.2),
             glow_sigma=rng.uniform(0.03, 0.06),
-            glow_gain=rng.uniform(0.15, 0.35),
+            glow_gain=rng.uniform(0.25, 0.45),
+            lens_scatter=rng.uniform(0.07, 0.15),
             core_white=rng.uniform(0.1, 0.35),
             lit_value=rng.uniform(215, 255),
             unlit_gain=rng.uniform(0.9, 1.6),  # sun on the lens makes dark aspects visible
@@ -196,6 +197,7 @@ def _lighting_params(lighting: str, rng: np.random.Generator) -> dict:
             ambient=rng.uniform(0.35, 0.6),
             glow_sigma=rng.uniform(0.05, 0.09),
             glow_gain=rng.uniform(0.35, 0.6),
+            lens_scatter=rng.uniform(0.06, 0.12),
             core_white=rng.uniform(0.3, 0.55),
             lit_value=rng.uniform(235, 255),
             unlit_gain=rng.uniform(0.5, 0.9),
@@ -204,6 +206,7 @@ def _lighting_params(lighting: str, rng: np.random.Generator) -> dict:
         ambient=rng.uniform(0.1, 0.25),
         glow_sigma=rng.uniform(0.08, 0.14),
         glow_gain=rng.uniform(0.6, 1.0),
+        lens_scatter=rng.uniform(0.05, 0.1),
         core_white=rng.uniform(0.45, 0.75),
         lit_value=255.0,
         unlit_gain=rng.uniform(0.25, 0.5),
@@ -301,7 +304,10 @@ def render_ptl(
         fy0 = y0 + pad + i * (face_h + gap)
         fx0 = front_x0 + pad
         lens_grey = grey * 0.35 + 4 * amb
-        colour[fy0 : fy0 + face_h, fx0 : fx0 + face_w] = lens_grey
+        base = hsv_to_bgr(fig_hue, fig_sat, p["lit_value"])
+        # a lit lens scatters its light over the whole face, so the aspect reads as coloured around the figure
+        scatter = p["lens_scatter"] if aspect == name else 0.0
+        colour[fy0 : fy0 + face_h, fx0 : fx0 + face_w] = lens_grey + scatter * base
         # hood: a dark cap over the top of the lens and its sides, its underside faintly lit
         hood_t = max(1, int(round(0.07 * face_h)))
         hx0, hx1 = fx0 - pad // 2, fx0 + face_w + pad // 2
@@ -318,7 +324,6 @@ def render_ptl(
         fyy = min(fy0 + (face_h - n) // 2 + hood_t // 2, fy0 + face_h - n)
         roi = colour[fyy : fyy + n, fx : fx + n]
         f3 = fig[..., None]
-        base = hsv_to_bgr(fig_hue, fig_sat, p["lit_value"])
         if aspect == name:
             lit_mask_full[fyy : fyy + n, fx : fx + n] = fig
             roi[:] = roi * (1 - f3) + f3 * base
@@ -330,7 +335,8 @@ def render_ptl(
                 float(fyy + ys.max() + 1) / k,
             )
         else:
-            dim = base * (0.055 * p["unlit_gain"]) + lens_grey
+            # the unlit figure shows as a slightly lighter, nearly neutral shape with a trace of its colour
+            dim = lens_grey + p["unlit_gain"] * (9.0 * amb + base * 0.015)
             roi[:] = roi * (1 - f3) + f3 * dim
 
     # --- reduce to the final size; glow and core overexposure at the final resolution (cheap blurs)
