@@ -368,7 +368,8 @@ def make_street(
         s1 = proj(x_m + bw_m - 0.3, Db, 0.1)
         _rect(alb, s0[0], s0[1], s1[0], s1[1], (45, 40, 38))
         if lighting != "day" and rng.random() < 0.7:
-            _rect(emi, s0[0], s0[1], s1[0], s1[1], _jitter(rng, (12, 19, 26), 6))
+            interior = np.array([14, 20, 27], np.float32) * rng.uniform(0.5, 1.3) + rng.uniform(-2, 2, 3)
+            _rect(emi, s0[0], s0[1], s1[0], s1[1], interior)
         # mullions split the glass into panes
         for mx in np.arange(x_m + 0.3, x_m + bw_m - 0.3, rng.uniform(1.2, 2.5)):
             m0 = proj(mx, Db, 3.1)
@@ -643,8 +644,11 @@ def make_street(
     lit = alb.astype(np.float32) * np.asarray(amb_tint, np.float32) * shade[..., None]
     lit[sky_mask] = sky[sky_mask].astype(np.float32)
     e = emi.astype(np.float32) * 2.0
-    small = cv2.resize(e, (max(1, W // 4), max(1, H // 4)), interpolation=cv2.INTER_AREA)
-    bloom_gain = {"day": 0.25, "dusk": 0.6, "night": 1.1}[lighting]
+    # only bright sources bloom; a dimly lit shop window must not double its own brightness
+    small = cv2.resize(
+        np.maximum(e - 70.0, 0.0), (max(1, W // 4), max(1, H // 4)), interpolation=cv2.INTER_AREA
+    )
+    bloom_gain = {"day": 0.35, "dusk": 0.8, "night": 1.4}[lighting]
     bloom = cv2.GaussianBlur(small, (0, 0), max(1.0, W / 400))
     bloom = cv2.resize(bloom, (W, H), interpolation=cv2.INTER_LINEAR)
     out = lit + e * (0.5 if lighting == "day" else 1.0) + bloom * bloom_gain
