@@ -199,7 +199,12 @@ class Pipeline:
             except BaseException as exc:  # re-raised in the consumer
                 failure.append(exc)
             finally:
-                items.put(done)
+                while not stop.is_set():
+                    try:
+                        items.put(done, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
 
         reader = threading.Thread(target=decode, name="avtl-decode", daemon=True)
         reader.start()
