@@ -917,6 +917,8 @@ class CameraModel:
             self.glare = np.clip(
                 _glare_layer(self.width, self.height, xy, rng.uniform(0.5, 1.0), rng), 0, 255
             ).astype(np.uint8)
+            # fold the glare into the positive noise fields: one saturating add per frame instead of two
+            self._noise = [(cv2.add(pos, self.glare), neg) for pos, neg in self._noise]
 
     def apply(self, img: np.ndarray, frame_index: int = 0) -> np.ndarray:
         """A new image: exposure/white balance, glare, noise. ``img`` must be ``height x width`` BGR uint8."""
@@ -925,7 +927,7 @@ class CameraModel:
                 f"CameraModel is {self.width}x{self.height}, image is {img.shape[1]}x{img.shape[0]}"
             )
         out = cv2.LUT(img, self.lut)
-        if self.glare is not None:
+        if self.glare is not None and not self._noise:
             cv2.add(out, self.glare, dst=out)
         if self._noise:
             pos, neg = self._noise[frame_index % len(self._noise)]
