@@ -65,6 +65,7 @@ def register(subparsers) -> None:
         "--export-size", default="384x640", help="ONNX input HEIGHTxWIDTH (16:9 video fits 384x640)"
     )
     p.add_argument("--opset", type=int, default=17)
+    p.add_argument("--warmup-epochs", type=float, default=3.0, help="learning-rate warm-up epochs")
     p.add_argument("--close-mosaic", type=int, default=5, help="turn mosaic off for the last N epochs")
     p.add_argument("--cache", action="store_true", help="cache decoded images in RAM")
     p.add_argument("--name", default=None, help="model name (default ptl-detector-single / -multi)")
@@ -111,6 +112,7 @@ def run(args) -> int:
         cache="ram" if args.cache else False,
         scale_matched=args.scale_matched,
         time_hours=args.time,
+        extra={"warmup_epochs": args.warmup_epochs},
         final_val_splits=tuple(x for x in args.final_val.split(",") if x),
     )
     command = "avtl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
