@@ -249,3 +249,19 @@ def test_cli_writes_layout(tmp_path):
     assert manifest["seed"] == 2 and manifest["counts"]["images"] == 6
     bad = subprocess.run(cmd[:-2] + ["--n", "0"], capture_output=True, text=True, env=env, timeout=120)
     assert bad.returncode != 0 and "error" in bad.stderr.lower()
+
+
+def test_existing_output_needs_overwrite(tmp_path):
+    opts = ImageSetOptions(n=3, seed=0, width=160, height=96)
+    generate_images(tmp_path / "s", opts)
+    with pytest.raises(ValueError, match="overwrite"):
+        generate_images(tmp_path / "s", opts)
+    stale = tmp_path / "s" / "single" / "images" / "train" / "stale.jpg"
+    stale.write_bytes(b"x")
+    generate_images(tmp_path / "s", opts, overwrite=True)
+    assert not stale.exists() and (tmp_path / "s" / "manifest.json").exists()
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="did not write"):
+        generate_images(tmp_path / "other", opts, overwrite=True)
+    assert (tmp_path / "other" / "notes.txt").exists()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 
@@ -16,41 +15,51 @@ def register(subparsers) -> None:
         description=(
             "Generate synthetic crossings seen from a robot's height with Australian PTL housings, in the "
             "paper's proportions (1477 red : 1303 green : 412 without PTL). Writes OUT/single (class ptl) "
-            "and "
-            "OUT/multi (classes red, green) YOLO datasets with 70/15/15 splits, OUT/imvisible.csv, "
+            "and OUT/multi (classes red, green) YOLO datasets with 70/15/15 splits, OUT/imvisible.csv, "
             "OUT/crops/{red,green}/, OUT/annotations.jsonl and OUT/manifest.json."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    add_out(p, help="output folder (created)")
-    p.add_argument("--n", type=int, default=2000, help="number of images")
+    add_out(p, help="output folder (created; must be empty unless --overwrite)")
+    p.add_argument("--n", type=int, default=2000, help="number of images (default 2000)")
     add_seed(p)
-    p.add_argument("--width", type=int, default=960, help="image width (px)")
-    p.add_argument("--height", type=int, default=540, help="image height (px)")
+    p.add_argument("--width", type=int, default=960, help="image width in px (default 960)")
+    p.add_argument("--height", type=int, default=540, help="image height in px (default 540)")
     p.add_argument(
         "--min-housing",
         type=float,
         default=15.0,
-        help="smallest housing height, px at 1080p (scales with --height)",
+        help="smallest housing height in px at 1080p, scaled with --height (default 15)",
     )
-    p.add_argument("--max-housing", type=float, default=300.0, help="largest housing height, px at 1080p")
     p.add_argument(
-        "--two-ptl", type=float, default=0.08, help="fraction of PTL images with a second, far PTL"
+        "--max-housing", type=float, default=300.0, help="largest housing height in px at 1080p (default 300)"
     )
-    p.add_argument("--occlusion", type=float, default=0.12, help="fraction of PTL images partly occluded")
+    p.add_argument(
+        "--two-ptl",
+        type=float,
+        default=0.08,
+        help="fraction of PTL images with a second, far PTL (default 0.08)",
+    )
+    p.add_argument(
+        "--occlusion", type=float, default=0.12, help="fraction of PTL images partly occluded (default 0.12)"
+    )
     p.add_argument(
         "--na-fraction",
         type=float,
         default=0.0,
-        help="fraction of housings in North-American style (hand/white)",
+        help="fraction of housings in North-American style, orange hand / white figure (default 0)",
     )
     p.add_argument(
         "--workers",
         type=int,
         default=min(2, os.cpu_count() or 1),
-        help="worker processes (output is identical)",
+        help="worker processes; the output is identical for any count (default: 2, or 1 on one CPU)",
     )
     p.add_argument("--preview", action="store_true", help="also write OUT/preview.png, a contact sheet")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an image set already in OUT (other files are refused)",
+    )
     p.set_defaults(func=run)
 
 
@@ -73,7 +82,9 @@ def run(args) -> int:
         na_fraction=args.na_fraction,
         workers=args.workers,
     )
-    manifest = generate_images(args.out, opts, preview=args.preview, progress=progress)
+    manifest = generate_images(
+        args.out, opts, preview=args.preview, progress=progress, overwrite=args.overwrite
+    )
     c = manifest["counts"]
     print(
         f"wrote {c['images']} images to {args.out} in {manifest['elapsed_s']:.1f} s: "

@@ -358,10 +358,41 @@ def write_preview(
     return path
 
 
-def generate_images(out_dir, opts: ImageSetOptions, preview: bool = False, progress=None) -> dict:
+OUTPUTS = ("single", "multi", "crops", "imvisible.csv", "annotations.jsonl", "manifest.json", "preview.png")
+
+
+def _prepare_out(out: Path, overwrite: bool) -> None:
+    """Refuse to mix with existing files; with ``overwrite`` remove a previous set (and nothing else)."""
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise ValueError(f"{out} exists and is not a folder")
+    present = list(out.iterdir())
+    if not present:
+        return
+    foreign = sorted(p.name for p in present if p.name not in OUTPUTS)
+    if foreign:
+        raise ValueError(
+            f"{out} holds files this command did not write ({', '.join(foreign[:3])}); pick another --out"
+        )
+    if not overwrite:
+        raise ValueError(f"{out} already holds an image set; pass --overwrite to replace it")
+    import shutil
+
+    for p in present:
+        if p.is_dir():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
+
+
+def generate_images(
+    out_dir, opts: ImageSetOptions, preview: bool = False, progress=None, overwrite: bool = False
+) -> dict:
     """Generate the image set into ``out_dir``; returns the manifest (also written to manifest.json).
 
-    ``progress`` wraps an iterable (e.g. ``avtl.cli.common.progress``) to show a bar.
+    ``progress`` wraps an iterable (e.g. ``avtl.cli.common.progress``) to show a bar. ``out_dir`` must be
+    absent or empty, or hold a previous set and ``overwrite=True``.
     """
     from avtl.datasets.yolo import write_data_yaml
 
@@ -370,6 +401,7 @@ def generate_images(out_dir, opts: ImageSetOptions, preview: bool = False, progr
     if opts.width < 64 or opts.height < 64:
         raise ValueError("image size must be at least 64x64")
     out = Path(out_dir)
+    _prepare_out(out, overwrite)
     t0 = time.time()
     for kind in ("single", "multi"):
         for sub in ("images", "labels"):
