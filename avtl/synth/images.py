@@ -251,10 +251,8 @@ def render_image(index: int, state: str, split: str, opts: ImageSetOptions):
         if rec.boxes and rng.random() < opts.occlusion_fraction:
             rec.occluded[0] = round(_occlude(img, rec.boxes[0], rng, street.ambient), 3)
     # something on the crossing itself (ImVisible's "block" flag)
-    x1, y1, x2, y2 = street.crossing_midline
-    for kind, (a0, _b0, a1, b1) in street.distractors:
-        if kind == "vehicle" and a0 < max(x1, x2) and a1 > min(x1, x2) and b1 > min(y1, y2):
-            rec.block = 1
+    # something on the crossing itself (ImVisible's "block" flag)
+    rec.block = int(street.crossing_blocked)
     if rec.occluded and rec.occluded[0] > 0:
         rec.block = max(rec.block, int(rng.random() < 0.5))
     out = apply_camera(img, rng, lighting, glare_xy=street.sun_xy, jpeg_quality=None)

@@ -62,6 +62,7 @@ class Street:
     ambient: float  # 0-1 brightness of reflective surfaces, for occluders drawn later
     ambient_bgr: tuple[float, float, float]
     sun_xy: tuple[float, float] | None  # low sun in frame (backlight), for lens glare
+    crossing_blocked: bool = False  # someone or something stands on the crossing (ImVisible's "block")
     distractors: list[tuple[str, tuple[float, float, float, float]]] = field(default_factory=list)
 
     @property
@@ -347,7 +348,9 @@ def make_street(
         u1, _ = proj(x_m + bw_m, Db, 0)
         base = np.array(brick[int(rng.integers(len(brick)))], np.float32) + rng.uniform(-15, 15, 3)
         _rect(alb, u0, v0, u1, facade_bottom + 1, base)
-        # vertical light falloff so facades read as lit from the sky
+        # a parapet/cornice band at the roof line and a darker band at each floor slab
+        c1 = proj(x_m, Db, bh_m - rng.uniform(0.3, 0.7))[1]
+        _rect(alb, u0, v0, u1, c1, base * rng.choice([0.75, 1.2]))
         # windows on upper floors
         floor_m = rng.uniform(3.0, 3.8)
         win_w_m, win_gap_m = rng.uniform(0.9, 1.6), rng.uniform(0.6, 1.6)
@@ -609,6 +612,28 @@ def make_street(
         if rng.random() < 0.6:  # push-button box on the pole, under the housing
             _rect(alb, a.x - 0.09 * s, vg - 1.2 * s, a.x + 0.09 * s, vg - 0.9 * s, (40, 120, 170))
 
+    # --- pedestrians on the crossing (ImVisible's "blocked"), kept clear of the housings
+    crossing_blocked = False
+    n_walkers = int(rng.choice([0, 0, 0, 1, 1, 2]))
+    for _ in range(n_walkers * 3):
+        if n_walkers <= 0:
+            break
+        wd = rng.uniform(max(3.0, D * 0.35), max(3.2, D - 0.8))
+        wl = xc + rng.uniform(-cw / 2, cw / 2)
+        u, vg = proj(wl, wd, 0)
+        ph = rng.uniform(1.55, 1.9) * f / wd
+        top = vg - ph
+        if not (0 < u < W) or any(
+            abs(u - an.x) < 0.4 * ph + an.height_range[1] and top < an.bottom_y + 4
+            for an in anchors
+            if an.role != "far"
+        ):
+            continue
+        box = draw_pedestrian(alb, u, vg, ph, rng)
+        distractors.append(("pedestrian", box))
+        crossing_blocked = True
+        n_walkers -= 1
+
     # --- vehicles on the road (side view), kept clear of the main anchors
     nv = n_vehicles if n_vehicles is not None else int(rng.integers(0, 4))
     placed = 0
@@ -629,6 +654,10 @@ def make_street(
         ):
             continue
         _draw_car(alb, emi, a0[0], a0[1], a1[0], a1[1], rng, lighting, distractors)
+        # a car over the crossing line blocks it
+        mx = np.interp(a1[1], [midline[3], midline[1]], [midline[2], midline[0]])
+        if a0[0] < mx < a1[0] and midline[3] <= a1[1]:
+            crossing_blocked = True
         placed += 1
 
     # --- light it: reflectance x ambient + emissive (+ bloom), sky unlit by ambient
@@ -674,6 +703,7 @@ def make_street(
         ambient=float(ambient),
         ambient_bgr=tuple(float(ambient * t) for t in amb_tint),
         sun_xy=sun,
+        crossing_blocked=crossing_blocked,
         distractors=distractors,
     )
 
