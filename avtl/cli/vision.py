@@ -49,6 +49,11 @@ def _add_video_args(p: argparse.ArgumentParser) -> None:
         default=1.0,
         help="labelled videos: smallest unoccluded fraction of the housing box to keep a frame",
     )
+    p.add_argument(
+        "--skip-dark",
+        action="store_true",
+        help="labelled videos: leave out frames whose housing shows no lit aspect (clearance flash-off)",
+    )
 
 
 def register(subparsers) -> None:
@@ -155,6 +160,7 @@ def _selection(args, limit=None):
         condition=None if args.condition == "all" else args.condition,
         min_visible=args.min_visible,
         limit=limit,
+        skip_dark=args.skip_dark,
     )
 
 
@@ -200,7 +206,12 @@ def run_evaluate(args) -> int:
             "min_pixels": args.min_pixels,
             "profiles": {label: p.to_dict() for label, p in profiles},
             "split": args.split,
-            "video": {"stride": sel.stride, "condition": sel.condition, "min_visible": sel.min_visible},
+            "video": {
+                "stride": sel.stride,
+                "condition": sel.condition,
+                "min_visible": sel.min_visible,
+                "skip_dark": sel.skip_dark,
+            },
             "limit": args.limit,
             "unavailable_counts_as_wrong": True,
         },

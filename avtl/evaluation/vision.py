@@ -241,6 +241,9 @@ class VideoSelection:
     condition: str | None = "stationary"
     min_visible: float = 1.0
     limit: int | None = None
+    #: Leave out frames whose housing shows no lit aspect (the flash-off frames of the clearance phase,
+    #: labelled red), when the boxes file says so in an ``aspect`` column.
+    skip_dark: bool = False
 
 
 def video_items(folder: Path, sel: VideoSelection) -> tuple[str, Iterator[EvalItem], int]:
@@ -271,6 +274,8 @@ def video_items(folder: Path, sel: VideoSelection) -> tuple[str, Iterator[EvalIt
             if sel.condition and iv.condition.value != sel.condition:
                 continue
             if b.visible < sel.min_visible:
+                continue
+            if sel.skip_dark and str(b.extra.get("aspect", "")) == "dark":
                 continue
             chosen[fi] = (b, iv.state)
         plans.append((lv.video, chosen))
