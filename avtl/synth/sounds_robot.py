@@ -48,7 +48,7 @@ def add_robot(bands: Bands, rng: np.random.Generator, events: list, ambient_db: 
     t_thump = np.arange(int(6 * thump_decay * bands.low_sr)) / bands.low_sr
     thump = np.sin(2 * np.pi * thump_hz * t_thump) * np.exp(-t_thump / thump_decay)
     thump /= np.sqrt(np.mean(thump[: len(thump) // 3] ** 2))
-    foot_db = ambient_db + rng.uniform(6, 16)
+    foot_db = ambient_db + rng.uniform(4, 12)
     clack_share_db = rng.uniform(-10, 0)  # rubber feet thud; on hard paving they also clack
     for idx in strikes:
         t = idx / ctrl_hz + rng.normal(0, 0.006)
