@@ -16,6 +16,7 @@ per-frame path and cost a few milliseconds at 1080p.
 
 from __future__ import annotations
 
+import colorsys
 import math
 from dataclasses import dataclass, field
 
@@ -551,7 +552,7 @@ def make_street(
             n_leaf = int(np.clip(crown_r * 3.0, 50, 400))
             for _ in range(n_leaf):
                 ox, oy = rng.normal(0, crown_r * 0.5), rng.normal(0, crown_r * 0.38)
-                light = np.clip(0.8 - oy / crown_r * 0.5 + rng.normal(0, 0.15), 0.45, 1.3)
+                light = min(1.3, max(0.45, 0.8 - oy / crown_r * 0.5 + rng.normal(0, 0.15)))
                 leaf = hsv_colour(
                     base_hue + rng.normal(0, 6),
                     rng.uniform(110, 230),
@@ -661,11 +662,11 @@ def make_street(
         placed += 1
 
     # --- light it: reflectance x ambient + emissive (+ bloom), sky unlit by ambient
-    emi_back[np.any(alb != alb_facade, axis=2)] = 0
-    emi_far[np.any(alb != alb_skyline, axis=2)] = 0
+    emi_back[_changed(alb, alb_facade)] = 0
+    emi_far[_changed(alb, alb_skyline)] = 0
     emi_back = cv2.add(emi_back, emi_far)
     emi = cv2.add(emi, emi_back)
-    sky_mask = np.all(alb == 0, axis=2)
+    sky_mask = cv2.transform(alb, _ONES) == 0
     # dirt, weathering and uneven light: a low-frequency multiplicative texture over all surfaces
     grime = rng.normal(0, 1, (max(2, H // 40), max(2, W // 40))).astype(np.float32)
     grime = cv2.resize(grime, (W, H), interpolation=cv2.INTER_CUBIC)
@@ -747,9 +748,20 @@ def clip_segment(p0, p1, width, height):
 
 
 def hsv_colour(h, s, v) -> tuple[int, int, int]:
-    """BGR uint8 colour from OpenCV HSV (h 0-180)."""
-    px = np.array([[[int(round(h)) % 180, int(np.clip(s, 0, 255)), int(np.clip(v, 0, 255))]]], np.uint8)
-    return _c(cv2.cvtColor(px, cv2.COLOR_HSV2BGR)[0, 0])
+    """BGR uint8 colour from OpenCV HSV (h 0-180, s and v 0-255); pure Python, it is called per leaf."""
+    hh = (round(float(h)) % 180) / 180.0
+    ss = min(255.0, max(0.0, float(s))) / 255.0
+    vv = min(255.0, max(0.0, float(v))) / 255.0
+    r, g, b = colorsys.hsv_to_rgb(hh, ss, vv)
+    return (round(b * 255), round(g * 255), round(r * 255))
+
+
+_ONES = np.ones((1, 3), np.float32)
+
+
+def _changed(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Pixels where two BGR layers differ in any channel (cv2, much faster than numpy's any over axis 2)."""
+    return cv2.transform(cv2.absdiff(a, b), _ONES) > 0
 
 
 def _draw_car(alb, emi, x0, y0, x1, y1, rng, lighting, distractors):
