@@ -51,17 +51,18 @@ def test_evaluate_labelled_video_audio_track(model_and_data, capsys):
 
     model, root = model_and_data
     videos = root / "videos"
-    videos.mkdir()
+    clip_dir = videos / "mixed"  # benchmark suites keep one folder per condition
+    clip_dir.mkdir(parents=True)
     # 0-6 s red, 6-8 s no signal (none), 8-14 s green; frames in 8-14 are "moving" to exercise conditions.
     audio = np.concatenate(
         [synth_class("red", 6, 11), np.zeros(2 * SR, np.float32), synth_class("green", 6, 12)]
     )
-    with VideoWriter(videos / "clip.mp4", 64, 48, fps=5, sample_rate=SR) as w:
+    with VideoWriter(clip_dir / "clip.mp4", 64, 48, fps=5, sample_rate=SR) as w:
         for _ in range(14 * 5):
             w.write_frame(np.zeros((48, 64, 3), np.uint8))
         w.write_audio(audio)
     write_labels(
-        videos / "clip.labels.csv",
+        clip_dir / "clip.labels.csv",
         [
             Interval(0.0, 6.0, LightState.RED, Condition.STATIONARY),
             Interval(6.0, 8.0, LightState.NONE, Condition.STATIONARY),

@@ -29,7 +29,11 @@ def detect_data_kind(path: str | Path) -> str:
         if p.suffix.lower() in VIDEO_EXTS and p.with_name(f"{p.stem}.labels.csv").exists():
             return "videos"
         raise ValueError(f"{p}: give a folder, or a video with its NAME.labels.csv beside it")
-    if any(p.glob("*.labels.csv")) and any(q.suffix.lower() in VIDEO_EXTS for q in p.iterdir()):
+    if any(
+        q.with_name(q.name[: -len(".labels.csv")] + ext).exists()
+        for q in p.glob("**/*.labels.csv")
+        for ext in VIDEO_EXTS
+    ):
         return "videos"
     if all(any((p / f"{c}{ext}").is_file() for ext in AUDIO_EXTS) for c in BINARY_CLASSES):
         return "two-file"
@@ -99,7 +103,8 @@ def evaluate_videos(classifier, data: str | Path, progress=None) -> dict:
     from avtl.datasets.labelled_video import find_labelled_videos
     from avtl.media import read_audio
 
-    videos = find_labelled_videos(data)
+    # Benchmark suites keep one folder per condition, hence recursive.
+    videos = find_labelled_videos(data, recursive=True)
     if not videos:
         raise ValueError(f"{data}: no NAME.mp4 with NAME.labels.csv found")
     y_true, y_pred, conditions = [], [], []
@@ -118,7 +123,7 @@ def evaluate_videos(classifier, data: str | Path, progress=None) -> dict:
         y_true.append(truth[keep])
         y_pred.append(pred[keep])
         conditions += [ivs[i].condition.value for i in np.flatnonzero(keep)]
-        per_video[lv.name] = classification_metrics(truth[keep], pred[keep])
+        per_video[str(lv.video)] = classification_metrics(truth[keep], pred[keep])
         if progress is not None:
             progress.update(1)
     y_true = np.concatenate(y_true)
