@@ -43,7 +43,7 @@ def register(subparsers) -> None:
         help="housing height at the start, in px of a 1080-line frame (default: drawn from the seed)",
     )
     p.add_argument(
-        "--crf", type=int, default=23, help="libx264 quality, lower = better and bigger (default 23)"
+        "--crf", type=int, default=25, help="libx264 quality, lower = better and bigger (default 25)"
     )
     p.add_argument(
         "--preset",

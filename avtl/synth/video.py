@@ -1177,7 +1177,7 @@ def generate_video(
     lighting: str | None = None,
     housing_px: float | None = None,
     preview: bool = False,
-    crf: int = 23,
+    crf: int = 25,
     preset: str = "ultrafast",
     on_frame: Callable[[int], None] | None = None,
 ) -> VideoResult:
