@@ -73,6 +73,11 @@ def test_hue_spread_follows_paper_ranges():
     assert 0.75 < in_red < 1.0 and 0.8 < in_green < 1.0  # mostly inside, some outside
     assert (red_unwrapped > 180).any()  # some reds wrap past 180 to 0-5
     assert green.std() > 3 and red_unwrapped.std() > 2
+    # every draw stays inside the style's declared bounds
+    lo, hi = AU_STYLE.red_hue[2]
+    assert (red_unwrapped >= lo).all() and (red_unwrapped <= hi).all()
+    lo, hi = AU_STYLE.green_hue[2]
+    assert (green >= lo).all() and (green <= hi).all()
 
 
 def test_dark_aspect_and_styles():
