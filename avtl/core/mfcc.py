@@ -210,6 +210,9 @@ class MfccExtractor:
         # Mel and DCT folded into one product is not possible (the log sits between them), but their
         # transposes are stored contiguous for the row-major matmuls below.
         self.mel_t = np.ascontiguousarray(self.mel.T)
+        # The FFT's complex output viewed as interleaved (re, im) floats: squaring it and multiplying by the
+        # filter bank with every row repeated twice gives mel(|X|^2) in one product, without a |X|^2 array.
+        self.mel_t_interleaved = np.ascontiguousarray(np.repeat(self.mel_t, 2, axis=0))
         self.dct_t = np.ascontiguousarray(self.dct.T)
         self._delta_ops: dict[int, tuple[np.ndarray, ...]] = {}
 
@@ -253,9 +256,8 @@ class MfccExtractor:
         c = self.config
         clips = np.ascontiguousarray(clips, dtype=np.float32)
         frames = self._framed(clips) * self.window
-        spec = np.fft.rfft(frames, n=c.n_fft, axis=-1)
-        power = spec.real**2 + spec.imag**2
-        mel = power @ self.mel_t
+        spec = _rfft(frames).view(np.float32)
+        mel = (spec * spec) @ self.mel_t_interleaved
         db = 10.0 * np.log10(np.maximum(mel, 1e-10))
         if c.top_db is not None:
             floor = db.max(axis=(1, 2), keepdims=True) - np.float32(c.top_db)
@@ -268,10 +270,7 @@ class MfccExtractor:
             # op is F.T; windows run along axis 1: delta[n, t, k] = sum_s F[t, s] coeffs[n, s, k].
             blocks.append(np.einsum("st,nsk->ntk", op, coeffs, optimize=True))
         stacked = np.concatenate(blocks, axis=2)
-        out = [stacked.mean(axis=1)]
-        if self.config.summary == "mean+std":
-            out.append(stacked.std(axis=1))
-        return np.concatenate(out, axis=1)
+        return _mean_std(stacked, axis=1, with_std=self.config.summary == "mean+std")
 
     def features_batch(self, clips: np.ndarray, max_windows_per_chunk: int = 32768) -> np.ndarray:
         """``(N, L)`` clips of one length -> ``(N, n_features)`` float32, in chunks to bound memory."""
@@ -302,22 +301,36 @@ class MfccExtractor:
         frames = np.lib.stride_tricks.as_strided(
             x, shape=(n_frames, c.n_fft), strides=(x.strides[0] * c.hop_length, x.strides[0]), writeable=False
         )
-        spec = np.fft.rfft(frames * self.window, axis=-1)
-        power = spec.real**2 + spec.imag**2
-        db = 10.0 * np.log10(np.maximum(power @ self.mel_t, 1e-10))
+        spec = _rfft(frames * self.window).view(np.float32)
+        db = 10.0 * np.log10(np.maximum((spec * spec) @ self.mel_t_interleaved, 1e-10))
         if c.top_db is not None:
             np.maximum(db, db.max() - np.float32(c.top_db), out=db)
         coeffs = db @ self.dct_t
         blocks = [coeffs]
         for op in self._delta_operators(n_frames):
             blocks.append(op.T @ coeffs)
-        if len(blocks) == 1 and c.summary == "mean":
-            return coeffs.mean(axis=0).astype(np.float32, copy=False)
-        stacked = np.concatenate(blocks, axis=1)
-        out = [stacked.mean(axis=0)]
-        if c.summary == "mean+std":
-            out.append(stacked.std(axis=0))
-        return np.concatenate(out).astype(np.float32, copy=False)
+        stacked = blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=1)
+        return _mean_std(stacked, axis=0, with_std=c.summary == "mean+std").astype(np.float32, copy=False)
+
+
+def _rfft(frames: np.ndarray) -> np.ndarray:
+    """Real FFT over the last axis in single precision (scipy's pocketfft keeps float32 and is quicker than
+    numpy's on these small batches)."""
+    from scipy.fft import rfft
+
+    return rfft(np.ascontiguousarray(frames, dtype=np.float32), axis=-1)
+
+
+def _mean_std(x: np.ndarray, axis: int, with_std: bool) -> np.ndarray:
+    """Mean (and population standard deviation) along ``axis``, concatenated; plain sums are several times
+    quicker than np.mean/np.std on arrays this small."""
+    inv_n = np.float32(1.0 / x.shape[axis])
+    mean = x.sum(axis=axis) * inv_n
+    if not with_std:
+        return mean
+    centred = x - np.expand_dims(mean, axis)
+    std = np.sqrt((centred * centred).sum(axis=axis) * inv_n)
+    return np.concatenate([mean, std], axis=-1)
 
 
 @functools.lru_cache(maxsize=32)
