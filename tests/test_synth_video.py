@@ -257,6 +257,12 @@ def test_bad_arguments_are_rejected(tmp_path):
         generate_video(tmp_path / "x.avi", "moving", 1.0, 0, width=W, height=H)
 
 
+def test_failed_encode_leaves_no_clip(tmp_path):
+    with pytest.raises(Exception, match="preset|Invalid"):
+        generate_video(tmp_path / "x.mp4", "stationary", 1.0, 0, width=320, height=180, preset="nonsense")
+    assert not (tmp_path / "x.mp4").exists()
+
+
 # --- full size and CLI --------------------------------------------------------------------------------------
 
 

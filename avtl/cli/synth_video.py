@@ -9,6 +9,17 @@ from avtl.cli.common import add_out, add_seed, progress
 
 _CONDITIONS = ("stationary", "occluded", "moving")
 _LIGHTINGS = ("day", "dusk", "night")
+_X264_PRESETS = (
+    "ultrafast",
+    "superfast",
+    "veryfast",
+    "faster",
+    "fast",
+    "medium",
+    "slow",
+    "slower",
+    "veryslow",
+)
 
 
 def register(subparsers) -> None:
@@ -48,6 +59,8 @@ def register(subparsers) -> None:
     p.add_argument(
         "--preset",
         default="ultrafast",
+        choices=_X264_PRESETS,
+        metavar="PRESET",
         help="libx264 preset (default ultrafast; slower ones fall below real time)",
     )
     p.add_argument("--preview", action="store_true", help="also write NAME.preview.png (contact sheet)")
