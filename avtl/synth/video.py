@@ -97,6 +97,9 @@ class VideoSpec:
             raise ValueError(f"width and height must be even and at least 64, not {self.width}x{self.height}")
         if not 1 <= self.fps <= 240:
             raise ValueError(f"fps must be within 1..240, not {self.fps}")
+        # whole frames: the video, the soundtrack and the labels all end at the last frame's end
+        frames = max(1, int(round(self.seconds * self.fps)))
+        object.__setattr__(self, "seconds", frames / float(self.fps))
         if self.profile not in PROFILES:
             raise ValueError(f"profile must be one of {PROFILES}, not {self.profile!r}")
         if self.lighting is not None and self.lighting not in LIGHTINGS:
@@ -1278,7 +1281,7 @@ def generate_video(
         boxes_path=boxes_path,
         preview_path=written_preview,
         condition=spec.condition,
-        seconds=float(seconds),
+        seconds=spec.seconds,
         seed=int(seed),
         width=width,
         height=height,
