@@ -35,7 +35,7 @@ _STATES = (LightState.RED, LightState.GREEN)
 
 @dataclass(frozen=True)
 class TemporalConfig:
-    p_switch: float = 0.03
+    p_switch: float = 0.1
     p_switch_on_alert: float = 0.5
     floor: float = 0.1
 
