@@ -175,6 +175,8 @@ def generate_benchmark(
                 "green_s": round(durations["green"], 3),
                 "mean_visible": round(result.mean_visible, 4),
             }
+            if result.preview_path is not None:
+                entry["preview"] = f"{clip.condition}/{result.preview_path.name}"
             meta_path.write_text(json.dumps(entry, indent=2) + "\n")
             timings.append(
                 {
