@@ -561,7 +561,7 @@ def _vehicle_sprite(kind: str, h: int, rng, lighting: str, facing_right: bool, b
     lit = lighting != "day"
     tail = (30, 30, 255) if lit else _shade((40, 40, 170), lighting, rng)
     head = (235, 245, 255) if lit else _shade((200, 200, 200), lighting, rng)
-    ly = int(0.5 * h) if kind != "car" else int(0.5 * h)
+    ly = int(0.5 * h)
     cv2.rectangle(img, (0, ly), (max(2, int(0.025 * w)), ly + int(0.09 * h)), tail, -1)
     cv2.rectangle(img, (w - max(2, int(0.025 * w)), ly), (w - 1, ly + int(0.08 * h)), head, -1)
     _texture(img, rng, 3.0)
@@ -618,11 +618,6 @@ def _pole_sprite(frame_h: int, width: int, rng, lighting: str, sign: bool):
             )
     _texture(img, rng, 3.0)
     return [img], [m]
-
-
-def _ease(n: int) -> np.ndarray:
-    u = np.linspace(0, 1, max(n, 1))
-    return u * u * (3 - 2 * u)
 
 
 def _plan_occluders(
