@@ -247,3 +247,45 @@ def test_same_seed_gives_the_same_onnx_file(recordings, tmp_path):
             classifier_params={"n_estimators": 10, "n_jobs": 2},
         )
     assert sha256_of(tmp_path / "a.onnx") == sha256_of(tmp_path / "b.onnx")
+
+
+def test_split_by_crossing_holds_out_whole_crossings_for_both_classes(recordings):
+    # Six 10 s stretches per recording from crossings 0, 1, 2, 0, 1, 2 (sessions alternate as in synth sets).
+    groups = {i: [(10.0 * k, 10.0 * (k + 1), str(k % 3)) for k in range(6)] for i in range(2)}
+    split = split_windows(recordings, frame_s=0.25, guard_s=1.0, seed=2, groups=groups)
+    check_no_leakage(split)
+    held = set(split.mode["held_out_groups"].split(","))
+    assert len(held) == 1  # round(0.3 * 3)
+    crossing_of_frame = np.array(
+        [groups[r][int(s // (10 * SR))][2] for r, s in zip(split.recording, split.start, strict=True)]
+    )
+    assert np.array_equal(np.isin(crossing_of_frame, list(held)), split.is_test)
+    for label in (0, 1):
+        assert split.is_test[split.label == label].any() and (~split.is_test[split.label == label]).any()
+
+
+def test_cli_split_by_crossings_reads_segments_csv(tmp_path):
+    from avtl.cli import main
+
+    data = write_two_file_layout(tmp_path / "data", seconds=40)
+    rows = ["class,file,start_s,duration_s,crossing"]
+    for label in ("red", "green"):
+        rows += [f"{label},{label}.wav,{10 * k},10,{k % 2}" for k in range(4)]
+    (data / "segments.csv").write_text("\n".join(rows) + "\n")
+    out = tmp_path / "m.onnx"
+    argv = [
+        "train",
+        "audio",
+        "--data",
+        str(data),
+        "--split",
+        "crossings",
+        "--n-estimators",
+        "10",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    manifest = json.loads(out.with_suffix(".json").read_text())
+    assert manifest["metrics"]["split"]["mode"]["red"] == "groups"
+    assert manifest["training"]["split"]["by"] == "groups"

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from avtl.cli.common import progress
-from avtl.cli.train_audio import add_audio_data_args, add_split_args
+from avtl.cli.train_audio import add_audio_data_args, add_split_args, crossing_groups_for
 
 
 def _int_list(text: str) -> tuple[int, ...]:
@@ -132,6 +132,7 @@ def run_sweep(args) -> int:
                 "n_blocks": args.blocks,
                 "guard_s": args.guard_s,
             },
+            groups=crossing_groups_for(args, recordings),
             classifier_params={
                 "rf": {"n_estimators": args.n_estimators, "max_depth": args.max_depth or None},
                 "knn": {"n_neighbors": args.neighbors},

@@ -27,7 +27,24 @@ def add_audio_data_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sample-rate", type=int, default=16000, help="feature sample rate in Hz")
 
 
+def crossing_groups_for(args, recordings):
+    """``groups`` for ``--split crossings`` (read from the data's segments.csv), else None."""
+    if getattr(args, "split", "blocks") != "crossings":
+        return None
+    from avtl.train.audio import read_crossing_groups
+
+    folder = args.data if args.data is not None else Path(args.red).parent
+    return read_crossing_groups(recordings, Path(folder) / "segments.csv")
+
+
 def add_split_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--split",
+        choices=("blocks", "crossings"),
+        default="blocks",
+        help="blocks: contiguous blocks per recording (or whole files); crossings: hold out whole crossings "
+        "named in the data's segments.csv (written by 'avtl synth audio'), for both classes",
+    )
     p.add_argument("--test-fraction", type=float, default=0.3, help="held-out fraction (0.3 as in the paper)")
     p.add_argument("--blocks", type=int, default=10, help="contiguous blocks per recording for the split")
     p.add_argument(
@@ -122,6 +139,7 @@ def run(args) -> int:
             n_blocks=args.blocks,
             guard_s=args.guard_s,
             classifier_params=params,
+            groups=crossing_groups_for(args, recordings),
             data_description=data,
             command="avtl " + " ".join(sys.argv[1:]),
             progress=bar,

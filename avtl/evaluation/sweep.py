@@ -86,8 +86,10 @@ def run_sweep(
     split_params: dict | None = None,
     classifier_params: dict[str, dict] | None = None,
     progress=None,
+    groups: dict | None = None,
 ) -> SweepResult:
-    """Every grid cell's held-out accuracy. ``progress`` (a tqdm bar) advances once per fitted model."""
+    """Every grid cell's held-out accuracy. ``progress`` (a tqdm bar) advances once per fitted model;
+    ``groups`` selects the split by crossing (:func:`avtl.train.audio.split_windows`)."""
     from joblib import Parallel, delayed
 
     grid = grid or SweepGrid()
@@ -104,7 +106,7 @@ def run_sweep(
     with Parallel(n_jobs=jobs, return_as="generator") as parallel:
         for frame_ms in grid.frames_ms:
             frame_s = frame_ms / 1000.0
-            split = split_windows(recordings, frame_s, seed=seed, **split_params)
+            split = split_windows(recordings, frame_s, seed=seed, groups=groups, **split_params)
             t0 = time.perf_counter()
             X_full = window_features(recordings, split, full_config)
             feature_seconds += time.perf_counter() - t0
@@ -136,7 +138,7 @@ def run_sweep(
         "seed": seed,
         "jobs": jobs,
         "base_config": base_config.to_dict(),
-        "split": split_params,
+        "split": {**split_params, "by": "groups" if groups is not None else "blocks/files"},
         "classifier_params": params,
         "feature_extraction_s": feature_seconds,
         "seconds_per_class": {

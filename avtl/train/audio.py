@@ -150,6 +150,30 @@ def find_class_sources(root: Path) -> list[tuple[Path, str]]:
     return [(Path(p), c) for p, c in files]
 
 
+def read_crossing_groups(
+    recordings: list[Recording], segments_csv: str | Path, column: str = "crossing"
+) -> dict[int, list[tuple[float, float, str]]]:
+    """Stretches per recording from a ``segments.csv`` (``class,file,start_s,duration_s,crossing,...``, as
+    written by ``avtl synth audio``), keyed by recording index, for ``split_windows(groups=...)``."""
+    import csv
+
+    path = Path(segments_csv)
+    if not path.is_file():
+        raise FileNotFoundError(f"no {path}: a split by crossing needs the segments.csv of the data")
+    by_name = {Path(r.source).name: i for i, r in enumerate(recordings)}
+    out: dict[int, list[tuple[float, float, str]]] = {}
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            idx = by_name.get(Path(row["file"]).name)
+            if idx is None:
+                continue
+            start = float(row["start_s"])
+            out.setdefault(idx, []).append((start, start + float(row["duration_s"]), str(row[column])))
+    if not out:
+        raise ValueError(f"{path}: no rows name the recordings {sorted(by_name)}")
+    return out
+
+
 def _two_file_layout(root: Path) -> dict[str, Path]:
     found = {}
     for cls in BINARY_CLASSES:
@@ -181,8 +205,15 @@ def split_windows(
     guard_s: float = 1.0,
     seed: int = 0,
     min_files_for_file_split: int = 4,
+    groups: dict[int, list[tuple[float, float, str]]] | None = None,
 ) -> WindowSplit:
-    """Cut recordings into non-overlapping ``frame_s`` frames and split them without leakage (module doc)."""
+    """Cut recordings into non-overlapping ``frame_s`` frames and split them without leakage (module doc).
+
+    ``groups`` (see :func:`read_crossing_groups`) switches to a split by group, e.g. by crossing: for every
+    recording index, its stretches ``(start_s, end_s, group)``; a seeded ``test_fraction`` of the groups (at
+    least one, never all) is held out for both classes, so the test audio comes from crossings (APS devices)
+    the model never heard. Guards are cut where neighbouring stretches fall on different sides.
+    """
     if not 0.0 < test_fraction < 1.0:
         raise ValueError(f"test_fraction must be in (0, 1), got {test_fraction}")
     rng = np.random.default_rng(seed)
@@ -204,9 +235,30 @@ def split_windows(
         cols["block"].append(np.full(len(starts), block_id))
         cols["is_test"].append(np.full(len(starts), test))
 
+    if groups is not None:
+        names = sorted({g for stretches in groups.values() for _, _, g in stretches})
+        if len(names) < 2:
+            raise ValueError(f"a split by group needs at least two groups, found {names}")
+        n_test = int(np.clip(round(test_fraction * len(names)), 1, len(names) - 1))
+        held = {names[i] for i in rng.choice(len(names), size=n_test, replace=False)}
+        for label_idx, cls in enumerate(BINARY_CLASSES):
+            modes[cls] = "groups"
+            for i in (i for i, r in enumerate(recordings) if r.label == cls):
+                stretches = sorted(groups.get(i, []))
+                n = len(recordings[i].samples)
+                sides = [g in held for _, _, g in stretches]
+                for k, (a, b, _) in enumerate(stretches):
+                    lo, hi = int(round(a * sr)), min(n, int(round(b * sr)))
+                    if k > 0 and sides[k - 1] != sides[k]:
+                        lo += guard
+                    if k < len(stretches) - 1 and sides[k + 1] != sides[k]:
+                        hi -= guard
+                    add(i, lo, hi, label_idx, sides[k])
+                    block_id += 1
+        modes["held_out_groups"] = ",".join(sorted(held))
     for label_idx, cls in enumerate(BINARY_CLASSES):
         members = [i for i, r in enumerate(recordings) if r.label == cls]
-        if not members:
+        if not members or groups is not None:
             continue
         if len(members) >= min_files_for_file_split:
             modes[cls] = "files"
@@ -485,6 +537,7 @@ def train_audio_model(
     n_blocks: int = 10,
     guard_s: float = 1.0,
     classifier_params: dict | None = None,
+    groups: dict[int, list[tuple[float, float, str]]] | None = None,
     data_description: dict | None = None,
     command: str | None = None,
     progress=None,
@@ -493,7 +546,7 @@ def train_audio_model(
     config = config or MfccConfig()
     timings = {}
     t0 = time.perf_counter()
-    split = split_windows(recordings, frame_s, test_fraction, n_blocks, guard_s, seed)
+    split = split_windows(recordings, frame_s, test_fraction, n_blocks, guard_s, seed, groups=groups)
     check_no_leakage(split)
     if progress is not None:
         progress.reset(total=len(split))
@@ -543,7 +596,12 @@ def train_audio_model(
             "classifier": classifier,
             "classifier_params": model.get_params() if classifier == "rf" else params,
             "seed": seed,
-            "split": {"test_fraction": test_fraction, "n_blocks": n_blocks, "guard_s": guard_s},
+            "split": {
+                "test_fraction": test_fraction,
+                "n_blocks": n_blocks,
+                "guard_s": guard_s,
+                "by": "groups" if groups is not None else "blocks/files",
+            },
             "data": data_description or {"recordings": [r.source for r in recordings]},
             "command": command or " ".join(sys.argv),
             "versions": library_versions(),
