@@ -8,7 +8,8 @@ from pathlib import Path
 
 
 def add_seed(p: argparse.ArgumentParser, default: int = 0) -> None:
-    p.add_argument("--seed", type=int, default=default, help=f"random seed (default {default})")
+    # No default in the text: several commands use ArgumentDefaultsHelpFormatter, which appends it.
+    p.add_argument("--seed", type=int, default=default, help="random seed (same seed, same output)")
 
 
 def add_out(p: argparse.ArgumentParser, required: bool = True, help: str = "output folder") -> None:
@@ -16,8 +17,7 @@ def add_out(p: argparse.ArgumentParser, required: bool = True, help: str = "outp
 
 
 def progress(iterable=None, **kwargs):
-    """tqdm progress bar on stderr, silenced when AVTL_NO_PROGRESS=1 (tests) or stderr is not a TTY and
-    ``always`` is not given."""
+    """tqdm progress bar on stderr, silenced when AVTL_NO_PROGRESS=1 (tests)."""
     from tqdm.auto import tqdm
 
     disable = os.environ.get("AVTL_NO_PROGRESS") == "1"
