@@ -7,8 +7,8 @@ automatically:
 
 1. Each class's histogram is normalised to a distribution over the 180 hues and lightly smoothed around the
    hue circle.
-2. Hues common to every class (the dark housing, the background, achromatic pixels, which OpenCV reports
-   with hue 0) cancel: a class's *exclusive* mass at hue ``h`` is ``max(0, p_c(h) - max_other p_o(h))``.
+2. Hues common to every class (the dark housing, the background) cancel: a class's *exclusive* mass at hue
+   ``h`` is ``max(0, p_c(h) - dominance * max_other p_o(h))`` (dominance 2 by default).
 3. From the exclusive-mass peak, a contiguous interval (wrapping if needed) grows towards the heavier
    neighbour until it holds ``mass`` of the exclusive mass reachable without crossing a hue where the class
    has less than ``min_share`` of its peak exclusive mass (another class dominating there included); it
@@ -81,8 +81,14 @@ def _circular_smooth(p: np.ndarray, width: int) -> np.ndarray:
     return np.convolve(padded, kernel, mode="same")[width:-width]
 
 
-def exclusive_mass(hists: dict[str, np.ndarray], smooth: int = 3) -> dict[str, np.ndarray]:
-    """Per class, the part of its normalised hue distribution no other class has at that hue."""
+def exclusive_mass(
+    hists: dict[str, np.ndarray], smooth: int = 3, dominance: float = 2.0
+) -> dict[str, np.ndarray]:
+    """Per class, ``max(0, p_class(h) - dominance * max_other p_other(h))`` over the hues ``h``.
+
+    With ``dominance`` 1 this is the part of the class's distribution no other class has at that hue; 2 (the
+    default) also discards hues both classes have a lot of, where one has only somewhat more (background
+    colours that differ between the frames of each class rather than the light's colour)."""
     dist = {}
     for c, h in hists.items():
         h = np.asarray(h, np.float64)
@@ -92,7 +98,7 @@ def exclusive_mass(hists: dict[str, np.ndarray], smooth: int = 3) -> dict[str, n
     for c, p in dist.items():
         others = [q for o, q in dist.items() if o != c]
         rival = np.max(others, axis=0) if others else np.zeros_like(p)
-        out[c] = np.clip(p - rival, 0, None)
+        out[c] = np.clip(p - dominance * rival, 0, None)
     return out
 
 
@@ -145,6 +151,7 @@ def fit_hue_ranges(
     s_min: int = 0,
     v_min: int = 0,
     min_share: float = 0.1,
+    dominance: float = 2.0,
 ) -> dict[str, HueRange]:
     """One hue range per class from averaged histograms (see the module docstring for the method).
 
@@ -155,7 +162,7 @@ def fit_hue_ranges(
     """
     if not 0 < mass <= 1:
         raise ValueError(f"mass must be in (0, 1], got {mass}")
-    excl = exclusive_mass(hists, smooth)
+    excl = exclusive_mass(hists, smooth, dominance)
     # Classes with the most concentrated exclusive mass are fitted first, so weaker ones cannot take a hue
     # a stronger one owns.
     order = sorted(excl, key=lambda c: -float(excl[c].max()))
