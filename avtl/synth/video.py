@@ -196,7 +196,9 @@ class VideoPlan:
     lit_hue: dict[str, float | None]
     matrices: np.ndarray  # (n, 2, 3) float64 world -> frame
     integer_camera: bool
-    blur: np.ndarray  # (n, 2) int box-blur kernel (kx, ky)
+    blur: np.ndarray  # (n, 2) int box-blur kernel (kx, ky) in frame pixels
+    smear_level: np.ndarray  # (n,) int vertical smear (world px) of the world image each frame warps from
+    smeared: dict[tuple[str, int], np.ndarray]  # (aspect, level) -> world pre-blurred vertically
     occluders: list[_Occluder]
     noise: list[np.ndarray]
     gait_hz: float | None
@@ -853,6 +855,7 @@ def _draw_occluders(
 _NOISE_SIGMA = {"day": 2.5, "dusk": 4.5, "night": 7.0}  # as scene.CameraModel
 _EXPOSURE_S = {"day": (1 / 250, 1 / 100), "dusk": (1 / 90, 1 / 50), "night": (1 / 45, 1 / 30)}
 _NOISE_PLANES = 4
+_SMEAR_LEVELS = (1, 2, 3, 4, 6, 8, 11, 15)
 _NOISE_PAD = 16
 
 
@@ -936,6 +939,17 @@ def plan_video(spec: VideoSpec) -> VideoPlan:
     ]
     for a in worlds:  # the noise planes add ``offset`` on average: take it off the world once
         cv2.subtract(worlds[a], (offset, offset, offset, 0), dst=worlds[a])
+    # The bob makes the vertical smear the big one, and a vertical box filter is the slow pass over a frame:
+    # warp from worlds pre-blurred at a few smear lengths instead, and blur only horizontally per frame.
+    smear_level = np.ones(n, int)
+    smeared: dict[tuple[str, int], np.ndarray] = {}
+    if moving:
+        levels = np.array(_SMEAR_LEVELS)
+        wanted = blur[:, 1] / scale  # frame px -> world px
+        smear_level = levels[np.argmin(np.abs(wanted[:, None] - levels[None, :]), axis=1)]
+        for a, level in sorted({(str(a), int(v)) for a, v in zip(aspects, smear_level, strict=True)}):
+            if level > 1:
+                smeared[(a, level)] = cv2.blur(worlds[a], (1, level))
     hs = [h0, h0 * float(scale[-1] / scale[0])]
     return VideoPlan(
         spec=spec,
@@ -951,6 +965,8 @@ def plan_video(spec: VideoSpec) -> VideoPlan:
         matrices=matrices,
         integer_camera=not moving,
         blur=blur,
+        smear_level=smear_level,
+        smeared=smeared,
         occluders=occluders,
         noise=noise,
         gait_hz=gait_hz,
@@ -1038,7 +1054,7 @@ def render_frames(
     for i in range(n):
         m = plan.matrices[i]
         aspect = plan.aspects[i]
-        world = plan.worlds[aspect]
+        world = plan.smeared.get((aspect, int(plan.smear_level[i])), plan.worlds[aspect])
         frame = np.empty((H, W, 3), np.uint8)
         if plan.integer_camera:
             x0, y0 = int(round(-m[0, 2])), int(round(-m[1, 2]))
@@ -1054,9 +1070,9 @@ def render_frames(
         area_frac = ((hb_c[2] - hb_c[0]) * (hb_c[3] - hb_c[1]) / box_area) if in_view else 0.0
         hb_int = tuple(int(round(v)) for v in hb_c) if in_view else None
         covered = _draw_occluders(frame, plan.occluders, i, hb_int) if plan.occluders else 0.0
-        kx, ky = plan.blur[i]
-        if kx > 1 or ky > 1:
-            cv2.blur(frame, (int(kx), int(ky)), dst=frame)
+        kx = int(plan.blur[i, 0])
+        if kx > 1:  # the vertical part came with the pre-smeared world
+            cv2.blur(frame, (kx, 1), dst=frame)
         noise = plan.noise[i % len(plan.noise)]
         ox, oy = (i * 7) % _NOISE_PAD, (i * 5 + i // len(plan.noise)) % _NOISE_PAD
         cv2.add(frame, noise[oy : oy + H, ox : ox + W], dst=frame)
