@@ -182,7 +182,7 @@ PAPER_PROFILE = ColourProfile(
 
 #: Saturation / value floor of the default profile. Sensor noise on the near-black housing and the dim,
 #: faintly tinted unlit aspect (about S 45, V 45) have hues inside the paper's ranges; on the synthetic set's
-#: ground-truth crops hue alone was right on 76.4 % and this floor on 87.3 % (docs/vision.md).
+#: ground-truth crops hue alone was right on 76.6 % and this floor on 87.2 % (docs/vision.md).
 DEFAULT_FLOOR = (60, 80)
 
 #: The default: the paper's hue ranges with the low S / V floor above (``PAPER_PROFILE`` is hue only).
