@@ -1387,8 +1387,9 @@ def timeline_panel(
         vis_y = (84 - vis * 78).astype(int)
         pts = np.stack([xs, vis_y], axis=1).astype(np.int32)
         cv2.polylines(trace, [pts], False, (235, 235, 235), 1, cv2.LINE_AA)
-        if np.ptp(cy) > 0:
-            cy_y = (6 + (cy - cy.min()) / np.ptp(cy) * 78).astype(int)
+        if np.ptp(cy) > 0:  # scaled to at least 20 px so a still camera's pixel of jitter stays flat
+            span = max(float(np.ptp(cy)), 20.0)
+            cy_y = (45 + (cy - (cy.max() + cy.min()) / 2) / span * 78).astype(int)
             cv2.polylines(
                 trace, [np.stack([xs, cy_y], axis=1).astype(np.int32)], False, (230, 200, 40), 1, cv2.LINE_AA
             )
