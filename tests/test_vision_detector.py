@@ -1,0 +1,92 @@
+"""The shipped ONNX detectors on freshly generated frames (a seed the training set never used)."""
+
+import numpy as np
+import pytest
+
+from avtl.core.hsv import HSVStateClassifier, crop_box
+from avtl.core.types import LightState
+from avtl.evaluation.vision import box_iou
+from avtl.models.detector import OnnxDetector
+from avtl.models.registry import DEFAULT_DETECTOR, DEFAULT_MULTI_DETECTOR, resolve_model
+from avtl.synth.images import ImageSetOptions, render_image
+
+#: Frames generated here: 1080p, one AU housing 40-200 px tall, no occluder, seed unlike the training set's.
+N_FRAMES = 12
+TEST_SEED = 4242
+#: Floors asserted below, under the rates measured on these frames with the shipped model at conf 0.25
+#: (housing found with IoU >= 0.5 on 6 of 12; see docs/model-card-vision.md). The shipped detector was trained
+#: for 8 epochs on a shared 2-core CPU: raise these when a better-trained model is shipped.
+MIN_HOUSING_FOUND = 0.4
+MIN_HSV_CORRECT = 0.35
+
+
+@pytest.fixture(scope="module")
+def frames():
+    opts = ImageSetOptions(
+        seed=TEST_SEED,
+        width=1920,
+        height=1080,
+        min_housing_px=40,
+        max_housing_px=200,
+        two_ptl_fraction=0.0,
+        pair_fraction=0.0,
+        occlusion_fraction=0.0,
+    )
+    out = []
+    for i in range(N_FRAMES):
+        state = "red" if i % 2 == 0 else "green"
+        img, rec = render_image(i, state, "test", opts)
+        main = [b for b, role in zip(rec.boxes, rec.roles, strict=True) if role == "main"] or rec.boxes[:1]
+        out.append((img, np.asarray(main[0], np.float64), LightState(state)))
+    return out
+
+
+def _load(name, **kw):
+    try:
+        resolve_model(name)
+    except FileNotFoundError:
+        pytest.fail(f"shipped model {name} is missing from models/")
+    return OnnxDetector.load(name, **kw)
+
+
+@pytest.mark.slow
+def test_single_class_detector_finds_the_housing(frames):
+    det = _load(DEFAULT_DETECTOR)
+    assert det.class_names == ("ptl",) and det.input_size == (384, 640)
+    found = 0
+    hsv_ok = 0
+    clf = HSVStateClassifier()
+    for img, gt, state in frames:
+        d = det.detect(img)
+        if len(d) and box_iou(d.xyxy, gt[None]).max() >= 0.5:
+            found += 1
+        best = d.best()
+        if len(best) and clf.classify(crop_box(img, best.xyxy[0])).state == state:
+            hsv_ok += 1
+    assert found / len(frames) >= MIN_HOUSING_FOUND, f"found {found}/{len(frames)}"
+    assert hsv_ok / len(frames) >= MIN_HSV_CORRECT, f"single+HSV right on {hsv_ok}/{len(frames)}"
+
+
+@pytest.mark.slow
+def test_two_class_detector_runs_and_names_states(frames):
+    det = _load(DEFAULT_MULTI_DETECTOR)
+    assert set(det.class_names) == {"red", "green"}
+    img, gt, _ = frames[0]
+    d = det.detect(img)
+    assert d.xyxy.dtype == np.float32 and (d.confidence >= det.conf).all()
+    only_green = _load(DEFAULT_MULTI_DETECTOR, classes=["green"]).detect(img)
+    assert set(only_green.class_name) <= {"green"}
+
+
+@pytest.mark.slow
+def test_openvino_backend_matches_onnxruntime(frames):
+    pytest.importorskip("openvino")
+    ort = _load(DEFAULT_DETECTOR, conf=0.1)
+    ov = _load(DEFAULT_DETECTOR, conf=0.1, backend="openvino")
+    img = frames[1][0]
+    blob = ort.preprocess(img)[0]
+    np.testing.assert_allclose(ort.raw(blob), ov.raw(blob), rtol=1e-3, atol=1e-2)
+    a, b = ort.detect(img), ov.detect(img)
+    assert len(a) == len(b)
+    if len(a):
+        assert np.abs(a.xyxy - b.xyxy).max() < 1.0
