@@ -129,25 +129,13 @@ def load_recordings(
 
 def find_class_sources(root: Path) -> list[tuple[Path, str]]:
     """``[(path, class)]`` for a folder in the two-file layout (red.wav, green.wav) or with class folders."""
+    from avtl.datasets.audio_layout import find_audio_sources
+
     if not root.exists():
         raise FileNotFoundError(f"no such data folder: {root}")
     if root.is_file():
         raise ValueError(f"{root}: --data takes a folder; give single files with --red and --green")
-    try:
-        from avtl.datasets.audio_layout import find_two_file_layout
-        from avtl.datasets.class_folders import list_class_files
-    except ImportError:  # datasets package not installed in this checkout: same rules, inline
-        find_two_file_layout, list_class_files = _two_file_layout, _class_files
-    try:
-        layout = find_two_file_layout(root)
-    except (FileNotFoundError, ValueError):
-        layout = {}
-    if layout and all(c in layout for c in BINARY_CLASSES):
-        return [(Path(layout[c]), c) for c in BINARY_CLASSES]
-    files = list_class_files(root, AUDIO_EXTS)
-    if not files:
-        raise ValueError(f"{root}: neither red.wav/green.wav nor red/ and green/ folders of audio files")
-    return [(Path(p), c) for p, c in files]
+    return [(Path(p), c) for p, c in find_audio_sources(root)]
 
 
 def read_crossing_groups(
@@ -172,29 +160,6 @@ def read_crossing_groups(
     if not out:
         raise ValueError(f"{path}: no rows name the recordings {sorted(by_name)}")
     return out
-
-
-def _two_file_layout(root: Path) -> dict[str, Path]:
-    found = {}
-    for cls in BINARY_CLASSES:
-        for ext in AUDIO_EXTS:
-            if (root / f"{cls}{ext}").is_file():
-                found[cls] = root / f"{cls}{ext}"
-                break
-    return found
-
-
-def _class_files(root: Path, exts) -> list[tuple[Path, str]]:
-    return [
-        (p, d.name)
-        for d in sorted(root.iterdir())
-        if d.is_dir()
-        for p in sorted(d.iterdir())
-        if p.suffix.lower() in exts
-    ]
-
-
-# --- split -----------------------------------------------------------------------------------------------
 
 
 def split_windows(
