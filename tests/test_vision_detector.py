@@ -14,10 +14,10 @@ from avtl.synth.images import ImageSetOptions, render_image
 N_FRAMES = 12
 TEST_SEED = 4242
 #: Floors asserted below, under the rates measured on these frames with the shipped model at conf 0.25
-#: (housing found with IoU >= 0.5 on 6 of 12; see docs/model-card-vision.md). The shipped detector was trained
-#: for 8 epochs on a shared 2-core CPU: raise these when a better-trained model is shipped.
-MIN_HOUSING_FOUND = 0.4
-MIN_HSV_CORRECT = 0.35
+#: (housing found with IoU >= 0.5 on 12 of 12, single + HSV right on 10 of 12; on 24 frames: 24 and 20; see
+#: docs/model-card-vision.md), with room for a retrained model that is slightly worse on these few frames.
+MIN_HOUSING_FOUND = 0.75
+MIN_HSV_CORRECT = 0.65
 
 
 @pytest.fixture(scope="module")

@@ -48,12 +48,21 @@ def register(subparsers) -> None:
     p.add_argument(
         "--max-audio-seconds", type=float, default=None, help="use at most this much audio per class"
     )
+    p.add_argument(
+        "--mfcc-summary",
+        choices=("mean", "mean+std"),
+        default="mean",
+        help="audio part of the feature vector: the paper's 24 MFCC means, or means and standard deviations "
+        "(the shipped audio classifier's configuration, more robust to the robot's own noise)",
+    )
+    p.add_argument("--n-mfcc", type=int, default=24, help="MFCC coefficients (the 0th is left out)")
     p.add_argument("--jobs", type=int, default=2, help="parallel jobs for the forest")
     add_seed(p)
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
+    from avtl.core.mfcc import MfccConfig
     from avtl.train.fusion import train_fusion_model
 
     result = train_fusion_model(
@@ -70,6 +79,7 @@ def _run(args) -> int:
         partial_fraction=args.partial_fraction,
         max_images=args.max_images,
         max_audio_seconds=args.max_audio_seconds,
+        mfcc=MfccConfig(n_mfcc=args.n_mfcc, summary=args.mfcc_summary),
         n_jobs=args.jobs,
         progress=progress,
         command="avtl " + " ".join(sys.argv[1:]),
