@@ -7,11 +7,11 @@ import csv
 import numpy as np
 import pytest
 
+from avtl.media import read_audio
 from avtl.synth.audio import (
     crossing_track,
     estimate_period,
     generate_handheld,
-    read_wav,
     render_crossing,
     walk_onset_delays,
 )
@@ -158,7 +158,7 @@ def test_bad_options_raise_value_error(tmp_path):
 def test_handheld_two_file_layout_durations_and_provenance(tmp_path):
     result = generate_handheld(tmp_path, 20.0, seed=1, profile="au", n_crossings=3)
     for label in ("red", "green"):
-        x = read_wav(tmp_path / f"{label}.wav", SR)
+        x = read_audio(tmp_path / f"{label}.wav", sample_rate=SR)
         assert len(x) == 20 * SR
         assert np.abs(x).max() <= 1.0 and x.std() > 1e-3
     with open(tmp_path / "segments.csv") as f:
@@ -173,8 +173,8 @@ def test_handheld_two_file_layout_durations_and_provenance(tmp_path):
 
     assert set(find_two_file_layout(tmp_path)) == {"red", "green"}
     # The green stream holds WALK ticks; the red one does not.
-    green = read_wav(tmp_path / "green.wav", SR)
-    red = read_wav(tmp_path / "red.wav", SR)
+    green = read_audio(tmp_path / "green.wav", sample_rate=SR)
+    red = read_audio(tmp_path / "red.wav", sample_rate=SR)
     _, g = estimate_period(green[: 8 * SR], SR, 0.1, 0.2)
     _, r = estimate_period(red[: 8 * SR], SR, 0.1, 0.2)
     assert g > r
@@ -192,7 +192,7 @@ def test_handheld_folders_layout_clips(tmp_path):
     for label in ("red", "green"):
         files = sorted((tmp_path / label).glob("*.wav"))
         assert files
-        lengths = [len(read_wav(f, SR)) / SR for f in files]
+        lengths = [len(read_audio(f, sample_rate=SR)) / SR for f in files]
         assert max(lengths) <= 4.0 + 0.25
         assert sum(lengths) == pytest.approx(15.0, abs=1e-3)
     from avtl.datasets.audio_layout import find_audio_sources

@@ -60,7 +60,8 @@ def register(subparsers) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from avtl.synth.audio import generate_handheld, make_preview, read_wav
+    from avtl.media import read_audio
+    from avtl.synth.audio import generate_handheld, make_preview
 
     started = time.perf_counter()
     with progress(total=round(2 * args.seconds), unit="s", desc="synth audio") as bar:
@@ -89,11 +90,11 @@ def run(args) -> int:
     if args.preview:
         sr = args.sample_rate
         if args.layout == "two-file":
-            red, green = (read_wav(result.out_dir / f"{c}.wav", sr) for c in ("red", "green"))
+            red, green = (read_audio(result.out_dir / f"{c}.wav", sr) for c in ("red", "green"))
         else:
             red, green = (
                 np.concatenate(
-                    [read_wav(result.out_dir / s.file, sr) for s in result.segments if s.label == c][:2]
+                    [read_audio(result.out_dir / s.file, sr) for s in result.segments if s.label == c][:2]
                 )
                 for c in ("red", "green")
             )

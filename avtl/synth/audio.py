@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from avtl.media import write_audio
 from avtl.synth.sounds import (
     PROFILES,
     TICK,
@@ -360,13 +361,6 @@ def _fade(x: np.ndarray, n_fade: int) -> np.ndarray:
     return x
 
 
-def write_wav(path: Path, samples: np.ndarray, sample_rate: int) -> None:
-    """Write mono float samples as 16-bit PCM WAV (or FLAC by extension) through :mod:`avtl.media`."""
-    from avtl.media import write_audio
-
-    write_audio(path, samples, sample_rate)
-
-
 def generate_handheld(
     out_dir: str | Path,
     seconds: float,
@@ -458,7 +452,7 @@ def generate_handheld(
     if layout == "two-file":
         for label in ("red", "green"):
             path = out_dir / f"{label}.wav"
-            write_wav(path, np.concatenate(streams[label]), sr)
+            write_audio(path, np.concatenate(streams[label]), sr)
             files.append(path)
             for s in segments:
                 if s.label == label:
@@ -506,7 +500,7 @@ def _write_clips(
         for a, b in zip(bounds[:-1], bounds[1:], strict=True):
             name = f"{seg.label}/{seg.label}_{counters[seg.label]:05d}.wav"
             counters[seg.label] += 1
-            write_wav(out_dir / name, x[a:b], sample_rate)
+            write_audio(out_dir / name, x[a:b], sample_rate)
             files.append(out_dir / name)
             out.append(
                 Segment(
@@ -599,13 +593,6 @@ _MARKER_BGR = {
     "walk_tick": (80, 255, 80),
     "footstep": (255, 200, 0),
 }
-
-
-def read_wav(path: Path, sample_rate: int) -> np.ndarray:
-    """Read audio back as float32 mono at ``sample_rate`` through :mod:`avtl.media`."""
-    from avtl.media import read_audio
-
-    return read_audio(path, sample_rate=sample_rate)
 
 
 def _spectrogram_tile(
