@@ -273,3 +273,48 @@ def test_voc_with_other_class_spellings_scores_like_the_yolo_original(image_set,
     assert voc_section["accuracy"]["multi"]["overall"]["n"] > 0
     for detector in ("single", "multi"):  # and their boxes match the red/green detector's classes
         assert voc_section["detection"][detector]["per_class"] == yolo["detection"][detector]["per_class"]
+
+
+def test_box_matcher_map50_95_drops_with_loose_boxes():
+    gt = np.array([[0, 0, 10, 100]])
+    tight, loose = BoxMatcher(("ptl",)), BoxMatcher(("ptl",))
+    tight.add(dets([[0, 0, 10, 100]], [0.9]), ground_truth_boxes(gt, ["ptl"]))
+    loose.add(dets([[0, 0, 10, 70]], [0.9]), ground_truth_boxes(gt, ["ptl"]))  # IoU 0.7
+    assert tight.summary()["mAP50-95"] == pytest.approx(1.0)
+    # matched at IoU 0.50, 0.55, 0.60, 0.65 and 0.70 of the ten thresholds
+    assert loose.summary()["mAP50"] == pytest.approx(1.0)
+    assert loose.summary()["mAP50-95"] == pytest.approx(0.5)
+
+
+def test_box_matcher_size_bucket_ignores_other_sizes_like_coco():
+    small = BoxMatcher(("ptl",), operating_conf=0.5, size_range=(0, 32))
+    gt = np.array([[0, 0, 10, 20], [100, 0, 140, 200]])  # heights 20 (small) and 200 (large)
+    # the large box is found (ignored, neither right nor wrong); an unmatched large box elsewhere is
+    # ignored too; an unmatched small box is a false positive
+    found = dets([[100, 0, 140, 200], [300, 0, 340, 200], [500, 0, 510, 20]], [0.9, 0.8, 0.7])
+    small.add(found, ground_truth_boxes(gt, ["ptl", "ptl"]))
+    c = small.per_class()["ptl"]
+    assert (c["n_gt"], c["tp"], c["fp"], c["fn"]) == (1, 0, 1, 1)
+    large = BoxMatcher(("ptl",), operating_conf=0.5, size_range=(96, float("inf")))
+    large.add(found, ground_truth_boxes(gt, ["ptl", "ptl"]))
+    c = large.per_class()["ptl"]
+    assert (c["n_gt"], c["tp"], c["fp"], c["fn"]) == (1, 1, 1, 0)
+
+
+def test_heights_at_1080p_follow_the_detector_scale():
+    from avtl.evaluation.vision.evaluate import height_at_1080p
+
+    # a 1080p frame: unchanged; a 640x640 photo into 384x640 is scaled by 0.6, a 1080p frame by 1/3
+    assert height_at_1080p([30.0], (1080, 1920), (384, 640))[0] == pytest.approx(30.0)
+    assert height_at_1080p([100.0], (640, 640), (384, 640))[0] == pytest.approx(180.0)
+    assert height_at_1080p([100.0], (540, 960), (384, 640))[0] == pytest.approx(200.0)
+
+
+def test_signal_boxes_leave_out_other_classes():
+    from avtl.evaluation.vision.evaluate import signal_boxes
+
+    truth = ground_truth_boxes(
+        np.array([[0, 0, 10, 20], [0, 50, 200, 90], [20, 0, 30, 20]]), ["redlight", "crosswalk", "ptl"]
+    )
+    kept, left_out = signal_boxes(truth)
+    assert kept.class_name == ["redlight", "ptl"] and left_out == 1

@@ -112,66 +112,111 @@ def ground_truth_boxes(xyxy, names: list[str] | tuple[str, ...]) -> Detections:
     )
 
 
+#: IoU thresholds of mAP50-95 (COCO's 0.50:0.05:0.95).
+COCO_IOUS: tuple[float, ...] = tuple(round(0.5 + 0.05 * i, 2) for i in range(10))
+
+
+def _match(ious: np.ndarray, threshold: float, gt_ignored: np.ndarray) -> np.ndarray:
+    """Greedy matching of detections (rows, highest confidence first) to ground truth (columns).
+
+    Returns per detection 1 (true positive), 0 (false positive) or -1 (matched an ignored box: neither).
+    """
+    n_det, n_gt = ious.shape
+    taken = np.zeros(n_gt, bool)
+    out = np.zeros(n_det, np.int8)
+    for k in range(n_det):
+        if not n_gt:
+            break
+        cand = np.where(~taken, ious[k], -1.0)
+        j = int(np.argmax(cand))
+        if cand[j] >= threshold:
+            taken[j] = True
+            out[k] = -1 if gt_ignored[j] else 1
+    return out
+
+
 @dataclass
 class BoxMatcher:
-    """Accumulates detections against ground truth, per class, for precision / recall / AP at one IoU.
+    """Accumulates detections against ground truth, per class, for precision / recall / AP.
 
     Detections are matched greedily by confidence: each takes the unmatched ground-truth box of its class
-    with the highest IoU, and is a true positive when that IoU is at least ``iou``. Classes are matched by
-    name, so ground truth may use a different class list than the detector.
+    with the highest IoU, and is a true positive when that IoU is at least ``iou`` (AP50 at 0.5; mAP50-95
+    repeats the matching at each of :data:`COCO_IOUS`). Classes are matched by name, so ground truth may use
+    a different class list than the detector.
+
+    ``size_range`` (``(lo, hi)`` in the units of ``size_of``) scores one box-size bucket the way COCO scores
+    its area ranges: ground truth outside the range is ignored (not counted, and a detection that matches
+    it is neither right nor wrong), and so is an unmatched detection outside it.
     """
 
     class_names: tuple[str, ...]
     iou: float = 0.5
     operating_conf: float = DEFAULT_DETECTOR_CONF
+    size_range: tuple[float, float] | None = None
     _scores: dict = field(default_factory=dict)
     _tp: dict = field(default_factory=dict)
+    _tp_coco: dict = field(default_factory=dict)
     _n_gt: dict = field(default_factory=dict)
     n_images: int = 0
 
-    def add(self, det: Detections, truth: Detections) -> None:
+    def _outside(self, sizes: np.ndarray) -> np.ndarray:
+        if self.size_range is None:
+            return np.zeros(len(sizes), bool)
+        lo, hi = self.size_range
+        return (sizes < lo) | (sizes >= hi)
+
+    def add(self, det: Detections, truth: Detections, det_size=None, truth_size=None) -> None:
+        """One image. ``det_size`` / ``truth_size``: each box's size for ``size_range`` (default: height)."""
         self.n_images += 1
         truth_names = truth.class_name
+        det_h = np.asarray(det.xyxy[:, 3] - det.xyxy[:, 1] if det_size is None else det_size, np.float64)
+        gt_h = np.asarray(
+            truth.xyxy[:, 3] - truth.xyxy[:, 1] if truth_size is None else truth_size, np.float64
+        )
         for ci, cname in enumerate(self.class_names):
-            g = truth.xyxy[[n == cname for n in truth_names]] if len(truth) else truth.xyxy[:0]
-            self._n_gt[cname] = self._n_gt.get(cname, 0) + len(g)
+            in_class = np.asarray([n == cname for n in truth_names], bool)
+            g = truth.xyxy[in_class] if len(truth) else truth.xyxy[:0]
+            g_ignored = self._outside(gt_h[in_class] if len(truth) else gt_h[:0])
+            self._n_gt[cname] = self._n_gt.get(cname, 0) + int((~g_ignored).sum())
             sel = det.class_id == ci
-            boxes, scores = det.xyxy[sel], det.confidence[sel]
+            boxes, scores, sizes = det.xyxy[sel], det.confidence[sel], det_h[sel]
             order = np.argsort(-scores, kind="stable")
-            boxes, scores = boxes[order], scores[order]
-            taken = np.zeros(len(g), bool)
+            boxes, scores, sizes = boxes[order], scores[order], sizes[order]
             ious = box_iou(boxes, g)
-            tp = np.zeros(len(boxes), bool)
-            for k in range(len(boxes)):
-                if not len(g):
-                    break
-                cand = np.where(~taken, ious[k], -1.0)
-                j = int(np.argmax(cand))
-                if cand[j] >= self.iou:
-                    taken[j] = True
-                    tp[k] = True
-            self._scores.setdefault(cname, []).append(scores)
-            self._tp.setdefault(cname, []).append(tp)
+            d_outside = self._outside(sizes)
+            for threshold, store in [(self.iou, self._tp)] + [(t, self._tp_coco) for t in COCO_IOUS]:
+                result = _match(ious, threshold, g_ignored)
+                keep = (result >= 0) & ~((result == 0) & d_outside)
+                bucket = store.setdefault(cname, {}).setdefault(threshold, [])
+                bucket.append((scores[keep], result[keep] == 1))
+
+    def _curve(self, cname: str, store: dict, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+        parts = store.get(cname, {}).get(threshold, [])
+        scores = np.concatenate([s for s, _ in parts]) if parts else np.zeros(0)
+        tp = np.concatenate([t for _, t in parts]) if parts else np.zeros(0, bool)
+        order = np.argsort(-scores, kind="stable")
+        return scores[order], tp[order]
+
+    def _ap(self, tp: np.ndarray, n_gt: int) -> float:
+        if not n_gt or not len(tp):
+            return 0.0
+        ctp, cfp = np.cumsum(tp), np.cumsum(~tp)
+        return average_precision(ctp / n_gt, ctp / np.maximum(ctp + cfp, 1))
 
     def per_class(self) -> dict[str, dict]:
         out = {}
         for cname in self.class_names:
             n_gt = self._n_gt.get(cname, 0)
-            scores = np.concatenate(self._scores.get(cname, [np.zeros(0)]))
-            tp = np.concatenate(self._tp.get(cname, [np.zeros(0, bool)]))
-            order = np.argsort(-scores, kind="stable")
-            scores, tp = scores[order], tp[order]
+            scores, tp = self._curve(cname, self._tp, self.iou)
             at_op = scores >= self.operating_conf
             tp_op, n_op = int(tp[at_op].sum()), int(at_op.sum())
-            ctp = np.cumsum(tp)
-            cfp = np.cumsum(~tp)
-            recall = ctp / max(n_gt, 1)
-            precision = ctp / np.maximum(ctp + cfp, 1)
+            coco = [self._ap(self._curve(cname, self._tp_coco, t)[1], n_gt) for t in COCO_IOUS]
             out[cname] = {
                 "n_gt": n_gt,
                 "precision": tp_op / n_op if n_op else 0.0,
                 "recall": tp_op / n_gt if n_gt else 0.0,
-                "AP50": average_precision(recall, precision) if n_gt and len(tp) else 0.0,
+                "AP50": self._ap(tp, n_gt),
+                "AP50-95": float(np.mean(coco)),
                 "tp": tp_op,
                 "fp": n_op - tp_op,
                 "fn": n_gt - tp_op,
@@ -194,6 +239,7 @@ class BoxMatcher:
             "precision": mean("precision"),
             "recall": mean("recall"),
             "mAP50": mean("AP50"),
+            "mAP50-95": mean("AP50-95"),
             "per_class": pc,
         }
 

@@ -33,15 +33,21 @@ def markdown_report(report: dict) -> str:
         if s["detection"]:
             lines += [
                 "",
-                "| Detector | precision | recall | mAP50 | boxes | mean detect ms |",
-                "|---|---|---|---|---|---|",
+                "| Detector | boxes (height at 1080p) | precision | recall | mAP50 | mAP50-95 | boxes "
+                "| mean detect ms |",
+                "|---|---|---|---|---|---|---|---|",
             ]
             for d, v in s["detection"].items():
                 ms = s["detect_ms"].get(d)
-                lines.append(
-                    f"| {d} | {v['precision']:.3f} | {v['recall']:.3f} | {v['mAP50']:.3f} | {v['n_boxes']} | "
-                    f"{'-' if ms is None else f'{ms:.1f}'} |"
-                )
+                rows = [("all", v)] + list(s.get("detection_by_size", {}).get(d, {}).items())
+                for bucket, b in rows:
+                    lines.append(
+                        f"| {d} | {bucket} | {b['precision']:.3f} | {b['recall']:.3f} | {b['mAP50']:.3f} | "
+                        f"{b.get('mAP50-95', 0.0):.3f} | {b['n_boxes']} | "
+                        f"{'-' if ms is None or bucket != 'all' else f'{ms:.1f}'} |"
+                    )
+            if s.get("n_other_boxes"):
+                lines += ["", f"{s['n_other_boxes']} boxes of other classes (not the signal) were left out."]
     return "\n".join(lines) + "\n"
 
 
