@@ -231,13 +231,15 @@ def train_detector(config, *, overwrite: bool = False, command: str | None = Non
     from avtl.datasets.yolo import check_yolo_dataset
     from avtl.train.detector import train_detector as _train
 
-    inputs = [config.data] + ([config.weights] if config.weights else [])
-    for what, p in (("--data", config.data), ("--weights", config.weights)):
+    datas = [m.data for m in config.mix] if config.mix else [config.data]
+    inputs = datas + ([config.weights] if config.weights else [])
+    for what, p in [("--data", d) for d in datas] + [("--weights", config.weights)]:
         if p is not None and not Path(p).is_file():
             raise FileNotFoundError(f"{what} {p}: no such file")
     folder = OutputFolder(config.out, overwrite=overwrite, inputs=inputs)
     # Every label checked before Ultralytics starts: a bad yaml or box is one line naming its file.
-    check_yolo_dataset(config.data, splits=("train", "val", "test"))
+    for d in datas:
+        check_yolo_dataset(d, splits=("train", "val", "test"))
     with folder:
         tmp = folder.path
         result = _train(replace(config, out=tmp), command=command, progress=progress)

@@ -26,10 +26,31 @@ def register(subparsers) -> None:
     add_out(p, contents="MODEL.onnx, MODEL.json, MODEL.pt, results/ (complete or not at all)")
     add_overwrite(p)
     add_json(p)
-    p.add_argument("--data", type=Path, required=True, help="Ultralytics data YAML (train/val[/test], names)")
+    p.add_argument(
+        "--data",
+        action="append",
+        required=True,
+        metavar="YAML[:TAKE]",
+        help="Ultralytics data YAML (train/val[/test], names). Repeat it to train on a mix, e.g. real photos "
+        "and the synthetic world: --data real/data.yaml --data synth/single/data.yaml:800; TAKE is the "
+        "number (> 1) or share (0-1] of that set's train images, a seeded sample. Light classes of any "
+        "naming (redlight, walk, ...) become ptl (single) or red/green (multi); others (crosswalk) are "
+        "dropped. See docs/vision.md",
+    )
     p.add_argument("--classes", choices=("single", "multi"), default="single", help="detector kind")
     p.add_argument(
-        "--weights", type=Path, default=None, help="a .pt checkpoint to fine-tune (default: from scratch)"
+        "--weights",
+        type=Path,
+        default=None,
+        help="a checkpoint to fine-tune: a .pt, or an avtl detector .onnx (the shipped "
+        "models/ptl-detector-single.onnx) whose weights are rebuilt into one (default: from scratch)",
+    )
+    p.add_argument(
+        "--augment",
+        choices=("ultralytics", "street"),
+        default="ultralytics",
+        help="ultralytics: its own mosaic, scale, flip and HSV jitter; street: also motion/defocus blur, "
+        "noise, JPEG 35-95, contrast and gamma, so renders and phone photos look alike",
     )
     p.add_argument("--model", default="yolov8n.yaml", help="architecture YAML when training from scratch")
     p.add_argument("--epochs", type=ranged(int, 1, 10000), default=20, metavar="N", help="training epochs")
@@ -109,11 +130,16 @@ def _parse_size(text: str) -> tuple[int, int]:
 def run(args) -> int:
     from avtl.app.train import train_detector
     from avtl.train.detector import DetectorTrainConfig
+    from avtl.train.mix import MixSource
 
     h, w = _parse_size(args.export_size)
+    sources = [MixSource.parse(d) for d in args.data]
+    mixed = len(sources) > 1 or sources[0].take != 1.0
     fraction: float | int = int(args.fraction) if args.fraction > 1 else float(args.fraction)
     cfg = DetectorTrainConfig(
-        data=args.data,
+        data=sources[0].data,
+        mix=tuple(sources) if mixed else (),
+        augment=args.augment,
         kind=args.classes,
         out=args.out,
         name=args.name,

@@ -68,6 +68,11 @@ class DetectorTrainConfig:
     final_val_splits: tuple[str, ...] = ("val", "test")
     max_val_windows: int = 100
     close_mosaic: int = 5
+    #: Several data sets mixed into one (``avtl.train.mix``); ``data`` is then only a label for the mix.
+    mix: tuple = ()
+    #: ``ultralytics``: Ultralytics' own augmentation; ``street``: also blur, noise, JPEG and contrast,
+    #: so synthetic renders and real phone photos look alike to the network (see STREET_AUGMENTATIONS).
+    augment: str = "ultralytics"
     extra: dict = field(default_factory=dict)
 
     def resolved_name(self) -> str:
@@ -81,6 +86,42 @@ class DetectorTrainResult:
     weights: Path
     results_dir: Path
     metrics: dict
+
+
+AUGMENT_CHOICES = ("ultralytics", "street")
+
+
+def street_augmentations() -> list:
+    """Albumentations transforms for ``--augment street``, applied after Ultralytics' mosaic, scale and HSV.
+
+    Real photos are blurred by motion and focus, noisy at night and JPEG-compressed by phones and uploads;
+    the synthetic renders are sharp and clean. Each transform fires on a share of the images only, so the
+    network still sees clean ones.
+    """
+    import albumentations as A
+
+    return [
+        A.OneOf(
+            [A.MotionBlur(blur_limit=(3, 7)), A.GaussianBlur(blur_limit=(3, 5)), A.Defocus(radius=(1, 3))],
+            p=0.25,
+        ),
+        A.GaussNoise(std_range=(0.02, 0.08), p=0.2),
+        A.ImageCompression(quality_range=(35, 95), p=0.3),
+        A.RandomBrightnessContrast(brightness_limit=0.25, contrast_limit=0.25, p=0.3),
+        A.RandomGamma(gamma_limit=(70, 150), p=0.15),
+        A.ToGray(p=0.02),
+        A.CLAHE(p=0.02),
+    ]
+
+
+def _manifest_classes(onnx_path: Path) -> list[str] | None:
+    import json
+
+    manifest = Path(onnx_path).with_suffix(".json")
+    if not manifest.is_file():
+        return None
+    classes = json.loads(manifest.read_text()).get("classes")
+    return [str(c) for c in classes] if isinstance(classes, list) else None
 
 
 def read_class_names(data_yaml: Path) -> list[str]:
@@ -208,6 +249,26 @@ def scale_matched_dataset(
     return write_data_yaml(out_root, names, splits)
 
 
+def _calibration_images(data_yaml: Path, seed: int, count: int = 64) -> list[np.ndarray]:
+    """A seeded sample of training images, for the batch-norm statistics of a rebuilt checkpoint."""
+    import cv2
+
+    from avtl.datasets.yolo import read_yolo_dataset
+
+    _, samples = read_yolo_dataset(data_yaml, split="train")
+    rng = np.random.default_rng(seed)
+    chosen = rng.choice(len(samples), size=min(count, len(samples)), replace=False) if samples else []
+    images = [cv2.imread(str(samples[int(i)].image_path), cv2.IMREAD_COLOR) for i in chosen]
+    return [img for img in images if img is not None]
+
+
+def _mix_record(data_yaml: Path) -> dict | None:
+    import json
+
+    record = Path(data_yaml).parent / "mix.json"
+    return json.loads(record.read_text()) if record.is_file() else None
+
+
 def _epochs_completed(results_dir: Path) -> int | None:
     csv_path = results_dir / "results.csv"
     if not csv_path.is_file():
@@ -245,7 +306,16 @@ def train_detector(
     """Train, validate, export to ONNX and write the manifest; returns where everything went."""
     if cfg.kind not in KINDS:
         raise ValueError(f"--classes must be one of {KINDS}, got {cfg.kind!r}")
-    data = Path(cfg.data).resolve()
+    if cfg.augment not in AUGMENT_CHOICES:
+        raise ValueError(f"--augment must be one of {AUGMENT_CHOICES}, got {cfg.augment!r}")
+    out = Path(cfg.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    if cfg.mix:
+        from avtl.train.mix import mix_detector_datasets
+
+        data = mix_detector_datasets(list(cfg.mix), out / "mixed", cfg.kind, cfg.seed).resolve()
+    else:
+        data = Path(cfg.data).resolve()
     if not data.is_file():
         raise FileNotFoundError(f"no dataset YAML at {data}")
     names = read_class_names(data)
@@ -259,8 +329,6 @@ def train_detector(
     threads = _set_cpu_threads(cfg.threads) if cfg.device == "cpu" else None
     from ultralytics import YOLO
 
-    out = Path(cfg.out).resolve()
-    out.mkdir(parents=True, exist_ok=True)
     name = cfg.resolved_name()
     export_hw = (cfg.export_height, cfg.export_width)
     source = data
@@ -275,13 +343,26 @@ def train_detector(
             max_val=cfg.max_val_windows,
             progress=progress,
         )
+    weights = Path(cfg.weights) if cfg.weights else None
+    if weights is not None and weights.suffix.lower() == ".onnx":
+        # Our own exported detector: its weights are rebuilt into a checkpoint Ultralytics fine-tunes, the
+        # batch norms measured on the images it trains on.
+        from avtl.train.onnx_checkpoint import checkpoint_from_onnx
+
+        weights = checkpoint_from_onnx(
+            weights,
+            out / f"{weights.stem}-rebuilt.pt",
+            names=_manifest_classes(weights),
+            calibration_images=_calibration_images(source, cfg.seed),
+            imgsz=cfg.imgsz,
+        )
     train_data, val_data = source, data
     if cfg.kind == "single" and len(names) > 1:
         train_data = single_class_yaml(source, out / "data-train-single.yaml")
         val_data = single_class_yaml(data, out / "data-single.yaml")
     # Scale-matched models are validated as they run: whole frames letterboxed to the export size.
     val_imgsz = max(export_hw) if cfg.scale_matched else cfg.imgsz
-    model = YOLO(str(cfg.weights)) if cfg.weights else YOLO(cfg.model_yaml)
+    model = YOLO(str(weights)) if weights else YOLO(cfg.model_yaml)
     t0 = time.time()
     train_args = dict(
         data=str(train_data),
@@ -296,7 +377,7 @@ def train_detector(
         name="results",
         exist_ok=True,
         single_cls=cfg.kind == "single",
-        pretrained=bool(cfg.weights),
+        pretrained=bool(weights),
         fraction=1.0 if cfg.scale_matched else cfg.fraction,
         val=cfg.val_each_epoch,
         patience=cfg.patience,
@@ -308,6 +389,8 @@ def train_detector(
         amp=False,
         verbose=True,
     )
+    if cfg.augment == "street":
+        train_args["augmentations"] = street_augmentations()
     train_args.update(cfg.extra)
     model.train(**train_args)
     train_s = time.time() - t0
@@ -377,7 +460,7 @@ def train_detector(
             ),
         },
         training={
-            "data": str(data),
+            "data": " + ".join(f"{m.data}:{m.take:g}" for m in cfg.mix) if cfg.mix else str(data),
             "dataset_classes": names,
             "kind": cfg.kind,
             "command": command or " ".join(sys.argv),
@@ -389,6 +472,8 @@ def train_detector(
             "fraction": cfg.fraction,
             "scale_matched_crops": cfg.scale_matched,
             "weights": str(cfg.weights) if cfg.weights else None,
+            "augment": cfg.augment,
+            "mix": _mix_record(data) if cfg.mix else None,
             "model_yaml": cfg.model_yaml if not cfg.weights else None,
             "device": cfg.device,
             "threads": threads,
