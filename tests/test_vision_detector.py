@@ -81,7 +81,7 @@ def test_two_class_detector_runs_and_names_states(frames):
 @pytest.mark.slow
 def test_openvino_backend_matches_onnxruntime(frames):
     pytest.importorskip("openvino")
-    ort = _load(DEFAULT_DETECTOR, conf=0.1)
+    ort = _load(DEFAULT_DETECTOR, conf=0.1, backend="onnxruntime")
     ov = _load(DEFAULT_DETECTOR, conf=0.1, backend="openvino")
     img = frames[1][0]
     blob = ort.preprocess(img)[0]
@@ -90,3 +90,27 @@ def test_openvino_backend_matches_onnxruntime(frames):
     assert len(a) == len(b)
     if len(a):
         assert np.abs(a.xyxy - b.xyxy).max() < 1.0
+
+
+def _expected_auto() -> str:
+    try:
+        import openvino  # noqa: F401
+    except ImportError:
+        return "onnxruntime"
+    with open("/proc/cpuinfo") as f:
+        flags = next((line.split() for line in f if line.startswith("flags")), [])
+    return "openvino-bf16" if "amx_bf16" in flags else "onnxruntime"
+
+
+def test_backend_auto_is_bf16_only_where_openvino_and_amx_are():
+    from avtl.models.detector import BACKENDS, resolve_backend
+    from avtl.pipeline.runner import Models
+
+    assert resolve_backend("onnxruntime") == "onnxruntime"
+    assert resolve_backend("auto") == _expected_auto()
+    assert _load(DEFAULT_DETECTOR).backend == _expected_auto() in BACKENDS
+    # what auto chose is recorded with the models (and so in every run's summary.json)
+    models = Models.load(audio=None, fusion=None)
+    assert models.names["detector_backend"] == _expected_auto()
+    with pytest.raises(ValueError, match="unknown detector backend 'cuda'.*auto"):
+        _load(DEFAULT_DETECTOR, backend="cuda")

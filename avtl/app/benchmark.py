@@ -580,7 +580,7 @@ def run_benchmark(
     video: str | Path | None = None,
     policies: Sequence[str] = POLICIES,
     visions: Sequence[str] = ("full",),
-    backends: Sequence[str] = ("onnxruntime",),
+    backends: Sequence[str] = ("auto",),
     detectors: Sequence[str] = (),
     audio_models: Sequence[str] = (),
     fusion_models: Sequence[str] = (),
@@ -597,7 +597,8 @@ def run_benchmark(
 
     Stages run with every shipped model plus the ones named in ``detectors`` / ``audio_models`` /
     ``fusion_models``; pipeline runs use the first one named of each, or the pipeline's defaults
-    (``ptl-detector-single``, ``audio-rf-au``, ``fusion-rf``). Without ``video`` a labelled 1080p30 clip of
+    (``ptl-detector-single``, ``audio-rf-au``, ``fusion-rf``). ``auto`` in ``backends`` is reported as the
+    backend it stands for on this machine. Without ``video`` a labelled 1080p30 clip of
     ``seconds`` is rendered into ``work_dir`` (default: a temporary folder, removed afterwards).
     """
     from avtl.media import iter_frames, probe
@@ -609,6 +610,9 @@ def run_benchmark(
     for v in visions:
         if v not in VISIONS:
             raise ValueError(f"unknown vision path {v!r}; choose from {', '.join(VISIONS)}")
+    from avtl.models.detector import resolve_backend
+
+    backends = list(dict.fromkeys(resolve_backend(b) for b in backends))
     step = on_step or (lambda _msg: None)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     with tempfile.TemporaryDirectory(prefix="avtl-benchmark-") as tmp:

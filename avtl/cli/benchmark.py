@@ -20,7 +20,7 @@ from avtl.cli.options import add_json, add_out, add_overwrite, add_seed, add_thr
 
 BENCHMARK_JSON = "benchmark.json"
 BENCHMARK_MD = "benchmark.md"
-_BACKENDS = ("onnxruntime", "openvino", "openvino-bf16")
+_BACKENDS = ("auto", "onnxruntime", "openvino", "openvino-bf16")
 
 
 def register(subparsers) -> None:
@@ -45,7 +45,8 @@ def register(subparsers) -> None:
         action="append",
         choices=_BACKENDS,
         default=None,
-        help="detector backend; repeat to compare (default onnxruntime)",
+        help="detector backend; repeat to compare (default auto: openvino-bf16 on AMX CPUs with OpenVINO, "
+        "else onnxruntime; the report names the one auto chose)",
     )
     p.add_argument(
         "--detector",
@@ -94,7 +95,7 @@ def _run(args) -> int:
         video=args.video,
         policies=() if args.skip_pipeline else policies,
         visions=visions,
-        backends=tuple(args.backend or ("onnxruntime",)),
+        backends=tuple(args.backend or ("auto",)),
         detectors=tuple(args.detector or ()),
         audio_models=tuple(args.audio_model or ()),
         fusion_models=tuple(args.fusion_model or ()),

@@ -408,9 +408,10 @@ def add_pipeline_options(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--backend",
-        choices=("onnxruntime", "openvino", "openvino-bf16"),
+        choices=("auto", "onnxruntime", "openvino", "openvino-bf16"),
         default=None,
-        help="detector backend (default onnxruntime)",
+        help="detector backend (default auto: openvino-bf16 where OpenVINO is installed and the CPU has "
+        "AMX, else onnxruntime; onnxruntime gives the same boxes on every machine)",
     )
     add_profile(
         g,

@@ -78,7 +78,12 @@ def register(subparsers) -> None:
     )
     ev.add_argument("--conf", type=float, default=0.25, help="detector confidence threshold")
     ev.add_argument("--iou", type=float, default=0.45, help="NMS IoU threshold")
-    ev.add_argument("--backend", choices=("onnxruntime", "openvino"), default="onnxruntime")
+    ev.add_argument(
+        "--backend",
+        choices=("auto", "onnxruntime", "openvino", "openvino-bf16"),
+        default="auto",
+        help="detector backend (auto: openvino-bf16 on AMX CPUs with OpenVINO, else onnxruntime)",
+    )
     ev.add_argument("--threads", type=int, default=None, help="inference threads")
     _add_profile_args(ev)
     _add_video_args(ev)

@@ -23,6 +23,8 @@ from avtl.models.registry import DEFAULT_DETECTOR
 log = logging.getLogger(__name__)
 
 BACKENDS = ("onnxruntime", "openvino", "openvino-bf16")
+#: ``auto`` is resolved once per process by :func:`resolve_backend`; the others are taken as given.
+BACKEND_CHOICES = ("auto", *BACKENDS)
 #: Ultralytics pads letterboxed images with grey 114; the model was trained on that padding.
 PAD_VALUE = 114
 
@@ -166,11 +168,51 @@ _RUNNERS = {
 }
 
 
+def _cpu_has_amx() -> bool:
+    """Whether the CPU has AMX bf16 tiles (Linux ``/proc/cpuinfo``; elsewhere no)."""
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return "amx_bf16" in line.split()
+    except OSError:
+        pass
+    return False
+
+
+_AUTO: str | None = None
+
+
+def resolve_backend(backend: str) -> str:
+    """The backend ``auto`` stands for here: ``openvino-bf16`` where OpenVINO is installed and the CPU has
+    AMX, else ``onnxruntime``.
+
+    bf16 was measured 2.3x faster than f32 on an AMX CPU with the same benchmark accuracy
+    (docs/benchmark.md); without AMX OpenVINO emulates bf16 and gains nothing, so ONNX Runtime, which
+    always works, is kept. Boxes differ from f32 by bf16 rounding (about 0.4 % of a box side): pass
+    ``onnxruntime`` for results that are the same on every machine.
+    """
+    global _AUTO
+    if backend != "auto":
+        return backend
+    if _AUTO is None:
+        _AUTO = "onnxruntime"
+        if _cpu_has_amx():
+            try:
+                import openvino  # noqa: F401
+            except ImportError:
+                pass
+            else:
+                _AUTO = "openvino-bf16"
+        log.info("detector backend auto: %s", _AUTO)
+    return _AUTO
+
+
 def make_runner(backend: str, model: Path | bytes, threads: int | None):
     """The inference callable ``blob -> raw output`` of ``backend`` for ``model`` (path or bytes)."""
-    if backend not in _RUNNERS:
+    if backend not in _RUNNERS and backend != "auto":
         raise ValueError(f"unknown detector backend {backend!r}; choose from {', '.join(BACKENDS)}")
-    cls, kwargs = _RUNNERS[backend]
+    cls, kwargs = _RUNNERS[resolve_backend(backend)] if backend == "auto" else _RUNNERS[backend]
     return cls(model, threads, **kwargs)
 
 
@@ -184,7 +226,8 @@ class DetectorModel(OnnxModel):
     conf : minimum class score kept.
     iou : NMS IoU threshold (class-aware).
     classes : keep only these classes (names or ids); ``None`` keeps all.
-    backend : ``"onnxruntime"`` (default), ``"openvino"`` (f32) or ``"openvino-bf16"``.
+    backend : ``"auto"`` (default: :func:`resolve_backend`), ``"onnxruntime"``, ``"openvino"`` (f32) or
+        ``"openvino-bf16"``; :attr:`backend` holds the one in use.
     threads : intra-op threads (default: ``AVTL_THREADS`` or up to 4).
     max_det : most boxes returned per image.
 
@@ -201,12 +244,13 @@ class DetectorModel(OnnxModel):
         conf: float = 0.25,
         iou: float = 0.45,
         classes=None,
-        backend: str = "onnxruntime",
+        backend: str = "auto",
         threads: int | None = None,
         max_det: int = 100,
     ) -> None:
-        if backend not in BACKENDS:
-            raise ValueError(f"unknown detector backend {backend!r}; choose from {BACKENDS}")
+        if backend not in BACKEND_CHOICES:
+            raise ValueError(f"unknown detector backend {backend!r}; choose from {BACKEND_CHOICES}")
+        backend = resolve_backend(backend)
         OnnxModel.__init__(self, onnx_path, manifest)  # kind, sha256, ONNX graph vs manifest
         self.onnx_path = Path(onnx_path)
         self.manifest = manifest
@@ -227,7 +271,7 @@ class DetectorModel(OnnxModel):
         conf: float = 0.25,
         iou: float = 0.45,
         classes=None,
-        backend: str = "onnxruntime",
+        backend: str = "auto",
         threads: int | None = None,
         max_det: int = 100,
     ) -> OnnxDetector:

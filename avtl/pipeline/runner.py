@@ -35,7 +35,7 @@ class Models:
         audio: str | None = DEFAULT_AUDIO,
         fusion: str | None = DEFAULT_FUSION,
         detector_conf: float = DEFAULT_DETECTOR_CONF,
-        detector_backend: str = "onnxruntime",
+        detector_backend: str = "auto",
         hsv_profile: str | None = None,
         threads: int | None = None,
         nms_iou: float = DEFAULT_NMS_IOU,
@@ -70,6 +70,8 @@ class Models:
             else HSVStateClassifier(min_pixels=min_pixels)
         )
         names = {"detector": detector, "audio": audio, "fusion": fusion, "hsv_profile": hsv_profile}
+        if det is not None:
+            names["detector_backend"] = det.backend  # what "auto" chose on this machine
         return cls(det, aud, fus, hsv, names)
 
     @classmethod

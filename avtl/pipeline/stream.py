@@ -62,6 +62,7 @@ from avtl.core.onset import GreenClock, OnsetConfig, OnsetDetector
 from avtl.core.sync import POLICIES, DataPoint, DataPointAssembler, SelectionPolicy
 from avtl.core.temporal import LightCycleFilter, TemporalConfig
 from avtl.core.types import AudioChunk, LightState, VideoFrame
+from avtl.models.detector import BACKEND_CHOICES
 from avtl.pipeline.analyzers import AudioAnalyzer
 
 PRIMARY_METHODS = (
@@ -74,7 +75,7 @@ PRIMARY_METHODS = (
     METHOD_FEATURE_ABSTAIN,
     METHOD_DECISION_ABSTAIN,
 )
-DETECTOR_BACKENDS = ("onnxruntime", "openvino", "openvino-bf16")
+DETECTOR_BACKENDS = BACKEND_CHOICES
 
 
 @dataclass
@@ -120,7 +121,7 @@ class PipelineConfig:
     detector: str | None = DEFAULT_DETECTOR
     audio_model: str | None = DEFAULT_AUDIO_MODEL
     fusion_model: str | None = DEFAULT_FUSION_MODEL
-    backend: str = "onnxruntime"
+    backend: str = "auto"
     detector_conf: float = DEFAULT_DETECTOR_CONF
     nms_iou: float = DEFAULT_NMS_IOU
     profile: str = DEFAULT_COLOUR_PROFILE
