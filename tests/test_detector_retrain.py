@@ -175,3 +175,42 @@ def test_train_cli_fine_tunes_the_shipped_onnx_on_a_mix(tmp_path):
     # Ultralytics records the transforms it trained with
     args = (out / "results" / "args.yaml").read_text()
     assert "augmentations:" in args and "MotionBlur" in args and "ImageCompression" in args
+
+
+@pytest.mark.slow
+def test_an_interrupted_training_resumes_from_its_last_epoch(tmp_path):
+    import signal
+    import time
+
+    data = make_tiny_yolo_dataset(tmp_path / "data", n_train=16, n_val=4, size=(96, 128), seed=4)
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable, "-m", "avtl", "train", "detector", "--data", str(data), "--epochs", "6",
+        "--imgsz", "128", "--batch", "8", "--workers", "0", "--export-size", "96x128", "--no-val",
+        "--final-val", "", "--seed", "0", "--out", str(out),
+    ]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:
+        if list(tmp_path.glob(".run.tmp-*/results/weights/last.pt")):
+            break
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)  # Ctrl-C after the first epoch
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-3000:]
+    assert "--resume" in err and not out.exists()
+    (kept,) = tmp_path.glob(".run.tmp-*")
+    done_before = len((kept / "results" / "results.csv").read_text().strip().splitlines()) - 1
+    assert 1 <= done_before < 6
+
+    r = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert not list(tmp_path.glob(".run.tmp-*"))  # the kept folder became --out
+    manifest = json.loads((out / "ptl-detector-single.json").read_text())
+    assert manifest["training"]["epochs"] == 6
+    rows = (out / "results" / "results.csv").read_text().strip().splitlines()[1:]
+    assert [int(float(r.split(",")[0])) for r in rows] == [1, 2, 3, 4, 5, 6]  # no epoch trained twice
+
+    fresh = [*cmd[:-1], str(tmp_path / "other"), "--resume"]
+    nothing = subprocess.run(fresh, capture_output=True, text=True, timeout=120)
+    assert nothing.returncode != 0 and "no interrupted training" in nothing.stderr

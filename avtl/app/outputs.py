@@ -165,8 +165,31 @@ class OutputFolder:
         self.state = "open"
         return self.path
 
+    def adopt(self, staging: str | os.PathLike) -> Path:
+        """Open on the temporary folder an interrupted earlier run left (:meth:`keep`), to finish it."""
+        staging = Path(staging)
+        if staging.parent.resolve() != self.final.parent or not staging.name.startswith(
+            f".{self.final.name}.tmp-"
+        ):
+            raise OutputError(f"{staging} is not a temporary folder of {self.given}")
+        self.path = staging
+        self.state = "open"
+        return self.path
+
+    def leftovers(self) -> list[Path]:
+        """Temporary folders of earlier runs into this ``out`` that were kept, newest first."""
+        found = [p for p in self.final.parent.glob(f".{self.final.name}.tmp-*") if p.is_dir()]
+        return sorted(found, key=lambda p: p.stat().st_mtime, reverse=True)
+
+    def keep(self) -> Path:
+        """Leave the temporary folder as it is (not renamed, not removed), for a later :meth:`adopt`."""
+        assert self.path is not None
+        self.state = "kept"
+        return self.path
+
     def __enter__(self) -> OutputFolder:
-        self.open()
+        if self.path is None:
+            self.open()
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:

@@ -17,12 +17,15 @@ docs/fusion.md: 24 MFCC, mean and standard deviation over the frame's windows = 
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
 from avtl.app.outputs import OutputError, OutputFolder, StagedModel, check_not_inside
+
+log = logging.getLogger(__name__)
 
 #: Named training recipes: the MFCC summary of the audio features.
 RECIPES: dict[str, dict] = {
@@ -225,9 +228,29 @@ def _audio_extras(data, recordings, sample_rate, seed, augment, augment_snr, tes
     }
 
 
-def train_detector(config, *, overwrite: bool = False, command: str | None = None, progress=None):
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a detector training; ``staging`` is kept for ``--resume``."""
+
+    def __init__(self, staging: Path):
+        super().__init__("interrupted")
+        self.staging = staging
+
+
+#: Ultralytics' checkpoint of the last finished epoch, inside a (kept) training folder.
+LAST_CHECKPOINT = Path("results") / "weights" / "last.pt"
+
+
+def train_detector(
+    config, *, overwrite: bool = False, command: str | None = None, progress=None, resume: bool = False
+):
     """Train a YOLOv8 detector (:class:`avtl.train.detector.DetectorTrainConfig`) into the folder
-    ``config.out``, complete or absent; returns :class:`avtl.train.detector.DetectorTrainResult`."""
+    ``config.out``, complete or absent; returns :class:`avtl.train.detector.DetectorTrainResult`.
+
+    The training is built in a temporary folder beside ``config.out``. If it stops part-way (Ctrl-C, which
+    raises :class:`TrainingInterrupted`, or the process being killed) after at least one epoch, that folder
+    stays; ``resume=True`` finds it and continues from its last epoch (Ultralytics' resume), then validates,
+    exports and renames it into place as usual.
+    """
     from avtl.datasets.yolo import check_yolo_dataset
     from avtl.train.detector import train_detector as _train
 
@@ -240,9 +263,31 @@ def train_detector(config, *, overwrite: bool = False, command: str | None = Non
     # Every label checked before Ultralytics starts: a bad yaml or box is one line naming its file.
     for d in datas:
         check_yolo_dataset(d, splits=("train", "val", "test"))
+    last = None
+    if resume:
+        kept = [p for p in folder.leftovers() if (p / LAST_CHECKPOINT).is_file()]
+        if not kept:
+            raise FileNotFoundError(
+                f"--resume: no interrupted training of --out {config.out} to continue (looked for "
+                f"{folder.final.parent}/.{folder.final.name}.tmp-*/{LAST_CHECKPOINT}); drop --resume to start"
+            )
+        folder.adopt(kept[0])
+        last = kept[0] / LAST_CHECKPOINT
+    elif any((p / LAST_CHECKPOINT).is_file() for p in folder.leftovers()):
+        log.warning(
+            "an interrupted training of --out %s is kept beside it; this run starts afresh (--resume would "
+            "continue that one)",
+            config.out,
+        )
     with folder:
         tmp = folder.path
-        result = _train(replace(config, out=tmp), command=command, progress=progress)
+        try:
+            result = _train(replace(config, out=tmp, resume=last), command=command, progress=progress)
+        except KeyboardInterrupt:
+            if (tmp / LAST_CHECKPOINT).is_file():
+                folder.keep()
+                raise TrainingInterrupted(tmp) from None
+            raise
     final = folder.final
 
     def moved(p):

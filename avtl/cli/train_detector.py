@@ -27,6 +27,12 @@ def register(subparsers) -> None:
     add_overwrite(p)
     add_json(p)
     p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted training of the same --out (Ctrl-C or a killed process leaves its "
+        "temporary folder .OUT.tmp-* beside --out, with the last finished epoch); give the same options",
+    )
+    p.add_argument(
         "--data",
         action="append",
         required=True,
@@ -165,7 +171,19 @@ def run(args) -> int:
         final_val_splits=tuple(x for x in args.final_val.split(",") if x),
     )
     command = "avtl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    result = train_detector(cfg, overwrite=args.overwrite, command=command, progress=progress)
+    from avtl.app.train import TrainingInterrupted
+
+    try:
+        result = train_detector(
+            cfg, overwrite=args.overwrite, command=command, progress=progress, resume=args.resume
+        )
+    except TrainingInterrupted as stop:
+        print(
+            f"avtl train detector: interrupted; the epochs done are kept in {stop.staging}: run the same "
+            "command with --resume to continue",
+            file=sys.stderr,
+        )
+        return 130
     if args.json:
         import json
 

@@ -73,6 +73,9 @@ class DetectorTrainConfig:
     #: ``ultralytics``: Ultralytics' own augmentation; ``street``: also blur, noise, JPEG and contrast,
     #: so synthetic renders and real phone photos look alike to the network (see STREET_AUGMENTATIONS).
     augment: str = "ultralytics"
+    #: ``last.pt`` of an interrupted run in ``out`` to continue (Ultralytics' resume: its saved arguments,
+    #: optimizer and epoch count); everything else of this config must be the run's own.
+    resume: Path | None = None
     extra: dict = field(default_factory=dict)
 
     def resolved_name(self) -> str:
@@ -344,7 +347,9 @@ def train_detector(
             progress=progress,
         )
     weights = Path(cfg.weights) if cfg.weights else None
-    if weights is not None and weights.suffix.lower() == ".onnx":
+    if cfg.resume is not None:
+        weights = None  # the checkpoint being resumed holds the weights
+    elif weights is not None and weights.suffix.lower() == ".onnx":
         # Our own exported detector: its weights are rebuilt into a checkpoint Ultralytics fine-tunes, the
         # batch norms measured on the images it trains on.
         from avtl.train.onnx_checkpoint import checkpoint_from_onnx
@@ -362,7 +367,7 @@ def train_detector(
         val_data = single_class_yaml(data, out / "data-single.yaml")
     # Scale-matched models are validated as they run: whole frames letterboxed to the export size.
     val_imgsz = max(export_hw) if cfg.scale_matched else cfg.imgsz
-    model = YOLO(str(weights)) if weights else YOLO(cfg.model_yaml)
+    model = YOLO(str(cfg.resume or weights or cfg.model_yaml))
     t0 = time.time()
     train_args = dict(
         data=str(train_data),
@@ -392,6 +397,9 @@ def train_detector(
     if cfg.augment == "street":
         train_args["augmentations"] = street_augmentations()
     train_args.update(cfg.extra)
+    if cfg.resume is not None:
+        # Ultralytics takes the run's own arguments from the checkpoint; only the thread setting is ours.
+        train_args = {"resume": str(cfg.resume)}
     model.train(**train_args)
     train_s = time.time() - t0
     results_dir = out / "results"
