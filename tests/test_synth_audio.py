@@ -219,3 +219,25 @@ def test_any_sample_rate_and_short_durations(sample_rate, duration_s):
     x = crossing_track(make_cycle(duration_s + 5, 1), duration_s, sample_rate, 1, condition="moving")
     assert len(x) == round(duration_s * sample_rate)
     assert np.all(np.isfinite(x)) and np.abs(x).max() <= 1.0
+
+
+def test_handheld_robot_share_records_some_sessions_from_the_robot(tmp_path):
+    from avtl.synth.audio import ROBOT_CONDITIONS
+
+    generate_handheld(tmp_path / "plain", 30.0, seed=5, n_crossings=2)
+    generate_handheld(tmp_path / "zero", 30.0, seed=5, n_crossings=2, robot_share=0.0)
+    generate_handheld(tmp_path / "robot", 30.0, seed=5, n_crossings=2, robot_share=1.0)
+    for name in ("red.wav", "green.wav"):
+        # share 0 draws nothing extra: the handheld set is unchanged
+        assert (tmp_path / "plain" / name).read_bytes() == (tmp_path / "zero" / name).read_bytes()
+        assert (tmp_path / "plain" / name).read_bytes() != (tmp_path / "robot" / name).read_bytes()
+
+    def conditions(folder):
+        with open(folder / "segments.csv") as f:
+            return {r["condition"] for r in csv.DictReader(f)}
+
+    assert conditions(tmp_path / "plain") == {"handheld"}
+    robot = conditions(tmp_path / "robot")
+    assert robot <= set(ROBOT_CONDITIONS) and robot
+    with pytest.raises(ValueError, match="robot_share"):
+        generate_handheld(tmp_path / "bad", 5.0, seed=5, robot_share=1.5)

@@ -74,6 +74,15 @@ def register(subparsers) -> None:
         help="draw each session's WALK-tick SNR (dB, -60..80, LO <= HI) uniformly from LO..HI instead of "
         "the level model",
     )
+    p.add_argument(
+        "--robot-share",
+        type=ranged(float, 0.0, 1.0),
+        default=0.0,
+        metavar="F",
+        help="share of sessions recorded from the robot instead of by hand, in a robot condition drawn "
+        "evenly (stationary, occluded, moving: the robot's own footsteps and motors); segments.csv's "
+        "condition column says which (default 0: handheld only)",
+    )
     p.add_argument("--preview", action="store_true", help="also write OUT/preview.png (spectrograms)")
     p.set_defaults(func=run)
 
@@ -98,6 +107,7 @@ def run(args) -> int:
             clip_s=args.clip_seconds,
             n_crossings=args.crossings,
             snr_db_range=tuple(args.snr) if args.snr else None,
+            robot_share=args.robot_share,
             on_progress=lambda s: bar.update(min(bar.total - bar.n, round(s))),
         )
     elapsed = time.perf_counter() - started

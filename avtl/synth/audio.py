@@ -54,6 +54,8 @@ from avtl.synth.timeline import WALK, CycleTiming, Phase, make_cycle
 
 #: The paper's three robot conditions, plus ``handheld`` (the phone recordings the audio model learns from).
 CONDITIONS: tuple[str, ...] = (*(c.value for c in Condition), "handheld")
+#: The conditions a robot records in (``generate_handheld(robot_share=...)`` draws among them).
+ROBOT_CONDITIONS: tuple[str, ...] = tuple(c.value for c in Condition)
 LAYOUTS: tuple[str, str] = ("two-file", "folders")
 
 #: Event kinds reported with ``return_events=True``. ``footstep`` marks the first foot of each diagonal pair.
@@ -328,6 +330,7 @@ class Segment:
     session: int
     source_start_s: float
     file: str = ""
+    condition: str = "handheld"  # where the session was recorded from: handheld, or a robot condition
 
 
 @dataclass
@@ -371,6 +374,7 @@ def generate_handheld(
     n_crossings: int = 5,
     snr_db_range: tuple[float, float] | None = None,
     on_progress: Callable[[float], None] | None = None,
+    robot_share: float = 0.0,
 ) -> HandheldResult:
     """Write ``seconds`` of red and ``seconds`` of green handheld audio under ``out_dir``.
 
@@ -385,7 +389,15 @@ def generate_handheld(
     splits) and ``handheld.json`` (the options and the devices). ``snr_db_range`` fixes each session's
     WALK-tick SNR to a uniform draw instead of the distance-and-level model. ``on_progress(seconds_added)`` is
     called per session.
+
+    ``robot_share`` of the sessions are recorded from the robot instead of by hand, in one of the robot
+    conditions drawn evenly (stationary, occluded, moving: the distance model of each and, moving, the
+    robot's own footsteps and motor whine), so that models trained on it have heard the robot; the
+    ``condition`` column of ``segments.csv`` says which. At 0 (the default) the output is the plain
+    handheld set, unchanged.
     """
+    if not 0.0 <= robot_share <= 1.0:
+        raise ValueError(f"robot_share must be within 0..1, got {robot_share}")
     if layout not in LAYOUTS:
         raise ValueError(f"unknown layout {layout!r}; expected one of {', '.join(LAYOUTS)}")
     if seconds <= 0 or clip_s <= 0 or n_crossings < 1:
@@ -397,6 +409,8 @@ def generate_handheld(
     sr = int(sample_rate)
     target = int(round(seconds * sr))
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x4A4E]))
+    # A stream of its own, so that robot_share=0 draws nothing and leaves the handheld set unchanged.
+    robot_rng = np.random.default_rng(np.random.SeedSequence([seed, 0x524F]))
     devices = [draw_device(profile, rng) for _ in range(n_crossings)]
     scene_names = list(SCENES)
     home_scene = [scene_names[int(rng.integers(len(scene_names)))] for _ in range(n_crossings)]
@@ -419,13 +433,16 @@ def generate_handheld(
         elif filled["green"] >= target:
             timing = CycleTiming(red_s=(15.0, 30.0), walk_s=(3.0, 5.0), clearance_s=(2.0, 5.0))
         phases = make_cycle(_SESSION_S, session_seed, timing)
+        condition = "handheld"
+        if robot_share > 0 and robot_rng.random() < robot_share:
+            condition = ROBOT_CONDITIONS[int(robot_rng.integers(len(ROBOT_CONDITIONS)))]
         track = render_crossing(
             phases,
             _SESSION_S,
             sr,
             session_seed,
             profile,
-            "handheld",
+            condition,
             snr,
             device=devices[crossing],
             scene=scene,
@@ -438,7 +455,17 @@ def generate_handheld(
                 continue
             piece = _fade(track.samples[i0 : min(i1, i0 + need)], n_fade)
             segments.append(
-                Segment(label, filled[label] / sr, len(piece) / sr, crossing, scene, track.snr_db, session, a)
+                Segment(
+                    label,
+                    filled[label] / sr,
+                    len(piece) / sr,
+                    crossing,
+                    scene,
+                    track.snr_db,
+                    session,
+                    a,
+                    condition=condition,
+                )
             )
             streams[label].append(piece)
             filled[label] += len(piece)
@@ -469,6 +496,7 @@ def generate_handheld(
         "clip_s": clip_s if layout == "folders" else None,
         "sessions": session,
         "snr_db_range": list(snr_db_range) if snr_db_range is not None else None,
+        "robot_share": robot_share,
         "crossings": [dict(d.to_dict(), home_scene=s) for d, s in zip(devices, home_scene, strict=True)],
     }
     (out_dir / "handheld.json").write_text(json.dumps(meta, indent=2) + "\n")
@@ -531,6 +559,7 @@ def _write_segments_csv(path: Path, segments: list[Segment]) -> None:
                 "snr_db",
                 "session",
                 "source_start_s",
+                "condition",
             ]
         )
         for s in segments:
@@ -545,6 +574,7 @@ def _write_segments_csv(path: Path, segments: list[Segment]) -> None:
                     f"{s.snr_db:.2f}",
                     s.session,
                     f"{s.source_start_s:.4f}",
+                    s.condition,
                 ]
             )
 
