@@ -1,5 +1,7 @@
 """The shipped ONNX detectors on freshly generated frames (a seed the training set never used)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -114,3 +116,32 @@ def test_backend_auto_is_bf16_only_where_openvino_and_amx_are():
     assert models.names["detector_backend"] == _expected_auto()
     with pytest.raises(ValueError, match="unknown detector backend 'cuda'.*auto"):
         _load(DEFAULT_DETECTOR, backend="cuda")
+
+
+#: The real photo set, read by path from the shared data beside the repository (never copied into it).
+REAL_SET = Path(__file__).resolve().parents[2] / "shared" / "data" / "ptl-korea" / "data.yaml"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not REAL_SET.is_file(), reason=f"the real photo set is not at {REAL_SET.parent}")
+def test_shipped_detector_finds_real_housings(tmp_path):
+    """The first 100 test photos of ptl-korea (real, never trained on): measured recall 0.886 and mAP50 0.930
+    on their 44 signal boxes (0.925 / 0.945 on all 325 photos; docs/model-card-vision.md). The floors are set
+    below the measured values; the avtl 0.1 detector, trained on synthetic images only, had recall 0.027."""
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "eval"
+    cmd = [
+        sys.executable, "-m", "avtl", "vision", "evaluate", str(REAL_SET), "--multi", "none",
+        "--limit", "100", "--backend", "onnxruntime", "--out", str(out),
+    ]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    (source,) = json.loads((out / "report.json").read_text())["sources"]
+    single = source["detection"]["single"]
+    assert single["n_boxes"] > 30 and source["n_other_boxes"] > 0  # crosswalk boxes are not housings
+    assert single["recall"] >= 0.8 and single["mAP50"] >= 0.85
+    # single-class YOLO + HSV (default profile): measured 0.568 on these photos (0.1's detector: 0.10 on all)
+    assert source["accuracy"]["single+hsv[default]"]["overall"]["accuracy"] >= 0.45
