@@ -10,6 +10,7 @@ and the class-aware NMS are done in numpy, so robots and laptops without the tra
 from __future__ import annotations
 
 import logging
+import threading
 from pathlib import Path
 
 import cv2
@@ -152,12 +153,18 @@ class _OpenVinoRunner:
             ov_model = core.read_model(str(model))
         self.input_shape = list(ov_model.inputs[0].get_partial_shape().to_shape())
         self.compiled = core.compile_model(ov_model, "CPU", config)
-        self.request = self.compiled.create_infer_request()
+        # An infer request runs one inference at a time ("Infer Request is busy" otherwise), and one detector
+        # serves several threads (the server's sessions): each thread gets its own request, as ONNX Runtime's
+        # session.run may be called from several threads at once.
+        self._local = threading.local()
 
     def __call__(self, blob: np.ndarray) -> np.ndarray:
-        self.request.infer({0: blob})
+        request = getattr(self._local, "request", None)
+        if request is None:
+            request = self._local.request = self.compiled.create_infer_request()
+        request.infer({0: blob})
         # the output tensor is reused by the next inference: hand back a copy
-        return np.array(self.request.get_output_tensor(0).data)
+        return np.array(request.get_output_tensor(0).data)
 
 
 #: Detector backends: name -> (runner class, keyword arguments).
