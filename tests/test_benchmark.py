@@ -73,16 +73,19 @@ def _keys(obj, prefix=""):
 
 
 def test_every_shipped_model_is_timed_with_inputs_of_its_manifest_size(result):
+    from avtl.models.detector import resolve_backend
+
     assert result["skipped"] == []
     stages = {s["stage"] for s in result["stages"]}
+    backend = resolve_backend("auto")  # the default: named as what it stands for on this machine
     for needle in (
         "classify audio-rf-au (48 features)",
         "classify audio-rf-us (48 features)",
         "classify audio-rf-au-mean (24 features)",
         "fuse fusion-rf (50 features)",
-        "detect ptl-detector-single 384x640 (onnxruntime)",
-        "detect ptl-detector-multi 384x640 (onnxruntime)",
-        "region resize+detect+NMS ptl-detector-single 224x224 (onnxruntime)",
+        f"detect ptl-detector-single 384x640 ({backend})",
+        f"detect ptl-detector-multi 384x640 ({backend})",
+        f"region resize+detect+NMS ptl-detector-single 224x224 ({backend})",
     ):
         assert needle in stages, needle
     for s in result["stages"]:
@@ -131,7 +134,7 @@ def test_out_writes_the_two_files_and_refuses_a_non_empty_folder(clip, tmp_path)
     out = tmp_path / "bench"
     cmd = [
         sys.executable, "-m", "avtl", "benchmark", str(clip), "--no-stages", "--no-latency",
-        "--policy", "paper", "--vision", "full", "--out", str(out),
+        "--policy", "paper", "--vision", "full", "--backend", "onnxruntime", "--out", str(out),
     ]  # fmt: skip
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr

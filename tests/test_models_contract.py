@@ -56,9 +56,13 @@ def test_shipped_manifests_carry_version_format_and_data(name):
     manifest, onnx = load_manifest(models_dir() / f"{name}.json")  # sha256 verified
     raw = json.loads((models_dir() / f"{name}.json").read_text())
     assert raw["format"] == MANIFEST_FORMAT
-    assert raw["avtl_version"].count(".") == 2
-    assert manifest.data["source"].startswith("synthetic")
+    from packaging.version import Version
+
+    assert Version(raw["avtl_version"]) >= Version("0.1.0")
+    assert manifest.data["source"], "what the training data were"
     assert manifest.data["made_with"], "how to remake the training data"
+    if "ptl-korea" in manifest.data["source"]:  # trained on the real photos: their licence asks for credit
+        assert "CC BY 4.0" in manifest.data["credit"] and "chanyoung" in manifest.data["credit"]
     info = read_onnx_info(onnx)
     assert info.inputs and info.outputs
 

@@ -150,7 +150,7 @@ def test_openvino_backends_agree_with_onnxruntime(clip, detector):
     from avtl.models.detector import OnnxDetector
 
     frame = next(iter(iter_frames(clip, start_s=0.5))).image
-    ref = detector.detect(frame).best()
+    ref = OnnxDetector.load("ptl-detector-single", backend="onnxruntime", threads=2).detect(frame).best()
     for backend, tol in (("openvino", 0.05), ("openvino-bf16", 2.0)):
         other = OnnxDetector.load("ptl-detector-single", backend=backend, threads=2).detect(frame).best()
         assert len(other) == 1, backend

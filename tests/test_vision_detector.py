@@ -145,3 +145,4 @@ def test_shipped_detector_finds_real_housings(tmp_path):
     assert single["recall"] >= 0.8 and single["mAP50"] >= 0.85
     # single-class YOLO + HSV (default profile): measured 0.568 on these photos (0.1's detector: 0.10 on all)
     assert source["accuracy"]["single+hsv[default]"]["overall"]["accuracy"] >= 0.45
+
