@@ -17,10 +17,10 @@ import sys
 from pathlib import Path
 
 from avtl.cli.options import add_json, add_out, add_overwrite, add_seed, add_threads, ranged
+from avtl.core.constants import DETECTOR_BACKENDS
 
 BENCHMARK_JSON = "benchmark.json"
 BENCHMARK_MD = "benchmark.md"
-_BACKENDS = ("auto", "onnxruntime", "openvino", "openvino-bf16")
 
 
 def register(subparsers) -> None:
@@ -43,7 +43,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--backend",
         action="append",
-        choices=_BACKENDS,
+        choices=DETECTOR_BACKENDS,
         default=None,
         help="detector backend; repeat to compare (default auto: openvino-bf16 on AMX CPUs with OpenVINO, "
         "else onnxruntime; the report names the one auto chose)",

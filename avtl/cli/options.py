@@ -42,7 +42,7 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from avtl.core.constants import DEFAULT_DETECTOR_CONF, DEFAULT_POINT_S
+from avtl.core.constants import DEFAULT_DETECTOR_CONF, DEFAULT_POINT_S, DETECTOR_BACKENDS
 
 SEED_MAX = 2**32 - 1
 LOG_INTERVAL_S = 5.0
@@ -408,7 +408,7 @@ def add_pipeline_options(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--backend",
-        choices=("auto", "onnxruntime", "openvino", "openvino-bf16"),
+        choices=DETECTOR_BACKENDS,
         default=None,
         help="detector backend (default auto: openvino-bf16 where OpenVINO is installed and the CPU has "
         "AMX, else onnxruntime; onnxruntime gives the same boxes on every machine)",

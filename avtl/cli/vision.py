@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from avtl.cli.common import progress
+from avtl.core.constants import DETECTOR_BACKENDS
 
 SOURCE_HELP = (
     "a YOLO data.yaml, a VOC folder (*.xml beside images) or a folder of labelled videos "
@@ -80,7 +81,7 @@ def register(subparsers) -> None:
     ev.add_argument("--iou", type=float, default=0.45, help="NMS IoU threshold")
     ev.add_argument(
         "--backend",
-        choices=("auto", "onnxruntime", "openvino", "openvino-bf16"),
+        choices=DETECTOR_BACKENDS,
         default="auto",
         help="detector backend (auto: openvino-bf16 on AMX CPUs with OpenVINO, else onnxruntime)",
     )

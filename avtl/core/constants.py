@@ -14,6 +14,9 @@ DEFAULT_DETECTOR_CONF = 0.25
 
 #: Class-aware NMS IoU threshold of the detector's post-processing.
 DEFAULT_NMS_IOU = 0.45
+#: Detector runtimes; ``auto`` is resolved per machine (:func:`avtl.models.detector.resolve_backend`).
+DETECTOR_BACKENDS: tuple[str, ...] = ("auto", "onnxruntime", "openvino", "openvino-bf16")
+DEFAULT_DETECTOR_BACKEND = "auto"
 
 #: Fewest coloured (red + green) pixels inside a box for the HSV step to decide; the paper's rule is 1.
 DEFAULT_MIN_PIXELS = 1

@@ -9,6 +9,7 @@ and the class-aware NMS are done in numpy, so robots and laptops without the tra
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 from pathlib import Path
@@ -16,6 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from avtl.core.constants import DEFAULT_DETECTOR_BACKEND, DETECTOR_BACKENDS
 from avtl.core.types import Detections
 from avtl.models.manifest import Manifest
 from avtl.models.onnx import OnnxModel, default_threads, make_session
@@ -23,9 +25,9 @@ from avtl.models.registry import DEFAULT_DETECTOR
 
 log = logging.getLogger(__name__)
 
-BACKENDS = ("onnxruntime", "openvino", "openvino-bf16")
-#: ``auto`` is resolved once per process by :func:`resolve_backend`; the others are taken as given.
-BACKEND_CHOICES = ("auto", *BACKENDS)
+#: Every backend name a user may give (``auto`` among them) and the runtimes ``auto`` can stand for.
+BACKEND_CHOICES = DETECTOR_BACKENDS
+BACKENDS = tuple(b for b in DETECTOR_BACKENDS if b != "auto")
 #: Ultralytics pads letterboxed images with grey 114; the model was trained on that padding.
 PAD_VALUE = 114
 
@@ -187,7 +189,16 @@ def _cpu_has_amx() -> bool:
     return False
 
 
-_AUTO: str | None = None
+@functools.cache
+def _auto_backend() -> str:
+    if _cpu_has_amx():
+        try:
+            import openvino  # noqa: F401
+        except ImportError:
+            pass
+        else:
+            return "openvino-bf16"
+    return "onnxruntime"
 
 
 def resolve_backend(backend: str) -> str:
@@ -199,27 +210,15 @@ def resolve_backend(backend: str) -> str:
     always works, is kept. Boxes differ from f32 by bf16 rounding (about 0.4 % of a box side): pass
     ``onnxruntime`` for results that are the same on every machine.
     """
-    global _AUTO
-    if backend != "auto":
-        return backend
-    if _AUTO is None:
-        _AUTO = "onnxruntime"
-        if _cpu_has_amx():
-            try:
-                import openvino  # noqa: F401
-            except ImportError:
-                pass
-            else:
-                _AUTO = "openvino-bf16"
-        log.info("detector backend auto: %s", _AUTO)
-    return _AUTO
+    return _auto_backend() if backend == "auto" else backend
 
 
 def make_runner(backend: str, model: Path | bytes, threads: int | None):
     """The inference callable ``blob -> raw output`` of ``backend`` for ``model`` (path or bytes)."""
-    if backend not in _RUNNERS and backend != "auto":
-        raise ValueError(f"unknown detector backend {backend!r}; choose from {', '.join(BACKENDS)}")
-    cls, kwargs = _RUNNERS[resolve_backend(backend)] if backend == "auto" else _RUNNERS[backend]
+    backend = resolve_backend(backend)
+    if backend not in _RUNNERS:
+        raise ValueError(f"unknown detector backend {backend!r}; choose from {', '.join(BACKEND_CHOICES)}")
+    cls, kwargs = _RUNNERS[backend]
     return cls(model, threads, **kwargs)
 
 
@@ -251,7 +250,7 @@ class DetectorModel(OnnxModel):
         conf: float = 0.25,
         iou: float = 0.45,
         classes=None,
-        backend: str = "auto",
+        backend: str = DEFAULT_DETECTOR_BACKEND,
         threads: int | None = None,
         max_det: int = 100,
     ) -> None:
@@ -278,7 +277,7 @@ class DetectorModel(OnnxModel):
         conf: float = 0.25,
         iou: float = 0.45,
         classes=None,
-        backend: str = "auto",
+        backend: str = DEFAULT_DETECTOR_BACKEND,
         threads: int | None = None,
         max_det: int = 100,
     ) -> OnnxDetector:

@@ -10,7 +10,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from avtl.core.constants import DEFAULT_DETECTOR_CONF, DEFAULT_MIN_PIXELS, DEFAULT_NMS_IOU
+from avtl.core.constants import (
+    DEFAULT_DETECTOR_BACKEND,
+    DEFAULT_DETECTOR_CONF,
+    DEFAULT_MIN_PIXELS,
+    DEFAULT_NMS_IOU,
+)
 from avtl.core.decision import Decision
 from avtl.models.registry import DEFAULT_AUDIO, DEFAULT_DETECTOR, DEFAULT_FUSION
 from avtl.pipeline.stream import Pipeline, PipelineConfig
@@ -35,7 +40,7 @@ class Models:
         audio: str | None = DEFAULT_AUDIO,
         fusion: str | None = DEFAULT_FUSION,
         detector_conf: float = DEFAULT_DETECTOR_CONF,
-        detector_backend: str = "auto",
+        detector_backend: str = DEFAULT_DETECTOR_BACKEND,
         hsv_profile: str | None = None,
         threads: int | None = None,
         nms_iou: float = DEFAULT_NMS_IOU,

@@ -31,11 +31,13 @@ from avtl.core.constants import (
     DEFAULT_AUDIO_MODEL,
     DEFAULT_COLOUR_PROFILE,
     DEFAULT_DETECTOR,
+    DEFAULT_DETECTOR_BACKEND,
     DEFAULT_DETECTOR_CONF,
     DEFAULT_FUSION_MODEL,
     DEFAULT_MIN_PIXELS,
     DEFAULT_NMS_IOU,
     DEFAULT_POINT_S,
+    DETECTOR_BACKENDS,
 )
 from avtl.core.decision import (
     DEFAULT_PRIMARY,
@@ -62,7 +64,6 @@ from avtl.core.onset import GreenClock, OnsetConfig, OnsetDetector
 from avtl.core.sync import POLICIES, DataPoint, DataPointAssembler, SelectionPolicy
 from avtl.core.temporal import LightCycleFilter, TemporalConfig
 from avtl.core.types import AudioChunk, LightState, VideoFrame
-from avtl.models.detector import BACKEND_CHOICES
 from avtl.pipeline.analyzers import AudioAnalyzer
 
 PRIMARY_METHODS = (
@@ -75,7 +76,6 @@ PRIMARY_METHODS = (
     METHOD_FEATURE_ABSTAIN,
     METHOD_DECISION_ABSTAIN,
 )
-DETECTOR_BACKENDS = BACKEND_CHOICES
 
 
 @dataclass
@@ -121,7 +121,7 @@ class PipelineConfig:
     detector: str | None = DEFAULT_DETECTOR
     audio_model: str | None = DEFAULT_AUDIO_MODEL
     fusion_model: str | None = DEFAULT_FUSION_MODEL
-    backend: str = "auto"
+    backend: str = DEFAULT_DETECTOR_BACKEND
     detector_conf: float = DEFAULT_DETECTOR_CONF
     nms_iou: float = DEFAULT_NMS_IOU
     profile: str = DEFAULT_COLOUR_PROFILE
