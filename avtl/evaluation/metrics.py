@@ -154,8 +154,8 @@ class BoxMatcher:
     operating_conf: float = DEFAULT_DETECTOR_CONF
     size_range: tuple[float, float] | None = None
     _scores: dict = field(default_factory=dict)
+    #: class -> IoU threshold -> per image (scores, true positive), for ``iou`` and each of COCO_IOUS
     _tp: dict = field(default_factory=dict)
-    _tp_coco: dict = field(default_factory=dict)
     _n_gt: dict = field(default_factory=dict)
     n_images: int = 0
 
@@ -184,14 +184,14 @@ class BoxMatcher:
             boxes, scores, sizes = boxes[order], scores[order], sizes[order]
             ious = box_iou(boxes, g)
             d_outside = self._outside(sizes)
-            for threshold, store in [(self.iou, self._tp)] + [(t, self._tp_coco) for t in COCO_IOUS]:
+            for threshold in dict.fromkeys((self.iou, *COCO_IOUS)):
                 result = _match(ious, threshold, g_ignored)
                 keep = (result >= 0) & ~((result == 0) & d_outside)
-                bucket = store.setdefault(cname, {}).setdefault(threshold, [])
+                bucket = self._tp.setdefault(cname, {}).setdefault(threshold, [])
                 bucket.append((scores[keep], result[keep] == 1))
 
-    def _curve(self, cname: str, store: dict, threshold: float) -> tuple[np.ndarray, np.ndarray]:
-        parts = store.get(cname, {}).get(threshold, [])
+    def _curve(self, cname: str, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+        parts = self._tp.get(cname, {}).get(threshold, [])
         scores = np.concatenate([s for s, _ in parts]) if parts else np.zeros(0)
         tp = np.concatenate([t for _, t in parts]) if parts else np.zeros(0, bool)
         order = np.argsort(-scores, kind="stable")
@@ -207,10 +207,10 @@ class BoxMatcher:
         out = {}
         for cname in self.class_names:
             n_gt = self._n_gt.get(cname, 0)
-            scores, tp = self._curve(cname, self._tp, self.iou)
+            scores, tp = self._curve(cname, self.iou)
             at_op = scores >= self.operating_conf
             tp_op, n_op = int(tp[at_op].sum()), int(at_op.sum())
-            coco = [self._ap(self._curve(cname, self._tp_coco, t)[1], n_gt) for t in COCO_IOUS]
+            coco = [self._ap(self._curve(cname, t)[1], n_gt) for t in COCO_IOUS]
             out[cname] = {
                 "n_gt": n_gt,
                 "precision": tp_op / n_op if n_op else 0.0,
