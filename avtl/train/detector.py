@@ -118,13 +118,11 @@ def street_augmentations() -> list:
 
 
 def _manifest_classes(onnx_path: Path) -> list[str] | None:
-    import json
+    """The class names of an exported detector's manifest, or None for an ONNX file without one."""
+    from avtl.models.manifest import manifest_path_for, read_manifest
 
-    manifest = Path(onnx_path).with_suffix(".json")
-    if not manifest.is_file():
-        return None
-    classes = json.loads(manifest.read_text()).get("classes")
-    return [str(c) for c in classes] if isinstance(classes, list) else None
+    path = manifest_path_for(onnx_path)
+    return list(read_manifest(path).classes) if path.is_file() else None
 
 
 def read_class_names(data_yaml: Path) -> list[str]:

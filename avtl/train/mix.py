@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from avtl.core.types import LightState
-from avtl.datasets.class_names import light_state_of, normalise_class_name
+from avtl.datasets.class_names import light_state_of
+from avtl.datasets.ground_truth import is_known_class
 from avtl.datasets.yolo import read_data_yaml, read_yolo_dataset, write_data_yaml, write_yolo_labels
 
 SPLITS = ("train", "val", "test")
@@ -80,11 +81,10 @@ def class_map(names: list[str], kind: str) -> dict[int, int]:
     """Source class id -> mixed class id for the detector ``kind``; classes left out are dropped."""
     mapping: dict[int, int] = {}
     for i, name in enumerate(names):
-        state = light_state_of(name)
         if kind == "single":
-            if state is not None or normalise_class_name(name) == "ptl":
+            if is_known_class(name):  # a light state or the housing itself
                 mapping[i] = 0
-        elif state in (LightState.RED, LightState.GREEN):
+        elif (state := light_state_of(name)) in (LightState.RED, LightState.GREEN):
             mapping[i] = MULTI_NAMES.index(state.value)
     return mapping
 
